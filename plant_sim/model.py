@@ -17,6 +17,8 @@ from typing import Protocol
 Vector = tuple[float, ...]
 Matrix = tuple[tuple[float, ...], ...]
 Dynamics = Callable[[float, Sequence[float], Sequence[float]], Vector]
+# step(x, u, period, substeps) -> state at the end of the period; see held_step_function.
+HeldStep = Callable[[Sequence[float], Sequence[float], float, int], Vector]
 
 STANDARD_GRAVITY = 9.81
 
@@ -238,6 +240,71 @@ class Puma560TwoLink:
             return (w1, w2, qdd1, qdd2)
 
         return derivative
+
+    def held_step_function(self, conditions: PlantConditions) -> HeldStep:
+        """Fused ``step(x, u, period, substeps)``: one control period with ``u`` held.
+
+        ``step`` returns exactly what
+        ``integrate_held(self.derivative_function(conditions), t, x, u, period, substeps)``
+        returns, bit for bit, at any ``t`` (the dynamics are time-invariant within a
+        period): it performs the same floating-point operations in the same order, on
+        scalar locals instead of lists and tuples, and calls the fused acceleration
+        directly.
+
+        Parameters
+        ----------
+        conditions : PlantConditions
+            Payload and gravity scale, fixed for every call of the returned ``step``.
+
+        Returns
+        -------
+        callable
+            ``step(x, u, period, substeps) -> tuple`` with ``x = (q1, q2, qd1, qd2)``
+            (rad, rad/s), ``u = (tau1, tau2)`` held (N m), ``period`` in s (> 0) and
+            ``substeps`` (>= 1) equal RK4 steps; returns the state at the period's end.
+            Raises ``ValueError`` for a bad ``period`` or ``substeps``, as
+            ``integrate_held`` does.
+        """
+        acceleration = self._acceleration
+        m = conditions.payload_kg
+        s = conditions.gravity_scale
+
+        def step(x: Sequence[float], u: Sequence[float], period: float,
+                 substeps: int) -> Vector:
+            if substeps < 1:
+                raise ValueError(f"substeps must be >= 1, got {substeps}")
+            if not period > 0.0:
+                raise ValueError(f"period must be > 0 s, got {period}")
+            h = period / substeps
+            half = 0.5 * h
+            sixth = h / 6.0
+            tau1 = u[0]
+            tau2 = u[1]
+            q1, q2, w1, w2 = x
+            # Each line mirrors rk4_step's ``xi + half * ki`` (``xi + h * ki`` for the
+            # last stage) and ``xi + sixth * (a + 2.0 * b + 2.0 * c + d)``; for the
+            # positions ki is the velocity of the stage state.
+            for _ in range(substeps):
+                a1, b1 = acceleration(q1, q2, w1, w2, tau1, tau2, m, s)
+                w1b = w1 + half * a1
+                w2b = w2 + half * b1
+                a2, b2 = acceleration(q1 + half * w1, q2 + half * w2, w1b, w2b,
+                                      tau1, tau2, m, s)
+                w1c = w1 + half * a2
+                w2c = w2 + half * b2
+                a3, b3 = acceleration(q1 + half * w1b, q2 + half * w2b, w1c, w2c,
+                                      tau1, tau2, m, s)
+                w1d = w1 + h * a3
+                w2d = w2 + h * b3
+                a4, b4 = acceleration(q1 + h * w1c, q2 + h * w2c, w1d, w2d,
+                                      tau1, tau2, m, s)
+                q1 = q1 + sixth * (w1 + 2.0 * w1b + 2.0 * w1c + w1d)
+                q2 = q2 + sixth * (w2 + 2.0 * w2b + 2.0 * w2c + w2d)
+                w1 = w1 + sixth * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+                w2 = w2 + sixth * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+            return (q1, q2, w1, w2)
+
+        return step
 
     def potential_energy(self, q: Sequence[float], conditions: PlantConditions) -> float:
         """Potential energy whose gradient is ``gravity_torque``, J (zero at q = 0 height)."""

@@ -248,3 +248,85 @@ def test_fused_forward_dynamics_equals_its_parts(rng):
                         (m[0, 0] * rhs[1] - m[0, 1] * rhs[0]) / det)
             assert_allclose(model.forward_dynamics(q_t, qd_t, tau, cond), expected,
                             rtol=1e-15, atol=0.0)
+
+
+def random_held_cases(rng: np.random.Generator, n: int = 3000):
+    """States, held torques, conditions, substeps and periods for the fused RK4 step.
+
+    Every fourth case starts at rest on one or both joints (the Coulomb ``sgn 0`` branch),
+    and payloads alternate between zero and nonzero.
+    """
+    for i in range(n):
+        q = rng.uniform(-math.pi, math.pi, size=2)
+        qd = rng.uniform(-30.0, 30.0, size=2)
+        if i % 4 == 0:
+            qd[:] = 0.0
+        elif i % 4 == 1:
+            qd[i % 2] = 0.0
+        x = tuple(float(v) for v in (*q, *qd))
+        u = tuple(float(v) for v in rng.uniform(-150.0, 150.0, size=2))
+        payload = 0.0 if i % 2 else float(rng.uniform(0.1, 20.0))
+        conditions = PlantConditions(payload_kg=payload,
+                                     gravity_scale=float(rng.uniform(0.0, 2.0)))
+        substeps = 1 + i % 6
+        period = float(rng.choice([1e-4, 5e-4, 1e-3, 2e-3, 0.01, 0.02])) * float(
+            rng.uniform(0.5, 1.5))
+        yield x, u, conditions, substeps, period
+
+
+def test_fused_held_step_equals_generic_rk4_bit_for_bit(rng):
+    """held_step_function must return exactly integrate_held on derivative_function (==,
+    not allclose), for any start time t since the dynamics do not depend on it."""
+    model = Puma560TwoLink()
+    for x, u, conditions, substeps, period in random_held_cases(rng):
+        fused = model.held_step_function(conditions)(x, u, period, substeps)
+        generic = integrate_held(model.derivative_function(conditions),
+                                 float(rng.uniform(0.0, 10.0)), x, u, period, substeps)
+        assert type(fused) is tuple and len(fused) == 4
+        assert fused == generic, (x, u, conditions, substeps, period)
+        # Also through arm_derivative on a model that hides every fast path.
+        hidden = _OnlyForwardDynamics(model)
+        assert integrate_held(arm_derivative(hidden, conditions), 0.0, x, u, period,
+                              substeps) == fused
+
+
+@pytest.mark.parametrize("substeps", [3, 4])
+@pytest.mark.parametrize("payload_kg", [0.0, 10.0])
+def test_fused_held_step_equals_generic_rk4_over_a_trajectory(payload_kg, substeps):
+    """Chained periods stay identical: no drift of a last bit through repeated steps."""
+    model = Puma560TwoLink()
+    conditions = PlantConditions(payload_kg=payload_kg, gravity_scale=0.5)
+    step = model.held_step_function(conditions)
+    f = model.derivative_function(conditions)
+    x_fused = x_generic = (-math.pi / 2, 0.0, 0.0, 0.0)
+    for k in range(1000):
+        u = (40.0 * math.sin(7.0 * k * 1e-3), -25.0 * math.cos(3.0 * k * 1e-3))
+        x_fused = step(x_fused, u, 1e-3, substeps)
+        x_generic = integrate_held(f, k * 1e-3, x_generic, u, 1e-3, substeps)
+        assert x_fused == x_generic, k
+
+
+@pytest.mark.parametrize("period, substeps", [(1e-3, 0), (1e-3, -1), (0.0, 4), (-1e-3, 4),
+                                              (math.nan, 4)])
+def test_fused_held_step_refuses_what_integrate_held_refuses(period, substeps):
+    model = Puma560TwoLink()
+    step = model.held_step_function(PlantConditions())
+    f = model.derivative_function(PlantConditions())
+    x, u = (0.1, 0.2, 0.3, 0.4), (1.0, 2.0)
+    with pytest.raises(ValueError) as generic:
+        integrate_held(f, 0.0, x, u, period, substeps)
+    with pytest.raises(ValueError) as fused:
+        step(x, u, period, substeps)
+    assert str(fused.value) == str(generic.value)
+
+
+class _OnlyForwardDynamics:
+    """The PUMA model seen as a plain ArmModel: no derivative_function, no fused step."""
+
+    def __init__(self, model: Puma560TwoLink) -> None:
+        self._model = model
+        self.joint_names = model.joint_names
+        self.n_joints = model.n_joints
+        self.mass_matrix = model.mass_matrix
+        self.bias_torque = model.bias_torque
+        self.forward_dynamics = model.forward_dynamics

@@ -29,7 +29,10 @@ DIVERGENCE_SPEED_RAD_S = 1e3
 class PlantStepper:
     """Owns the plant state and advances it one control period with the torque held.
 
-    This is the plant half of ``ClosedLoop``; the ROS plant node uses it alone.
+    This is the plant half of ``ClosedLoop``; the ROS plant node uses it alone. A model
+    that offers ``held_step_function(conditions)`` (the two-link PUMA does) is integrated
+    through that fused RK4 step, which is bit-identical to the generic path; any other
+    ``ArmModel`` goes through ``integrate_held`` on ``arm_derivative``.
     """
 
     def __init__(self, model: ArmModel, schedule: DisturbanceSchedule,
@@ -46,7 +49,9 @@ class PlantStepper:
     def reset(self) -> None:
         self.state = self.initial_state
         self.step_index = 0
-        self._dynamics_cache: tuple[object, Callable] | None = None
+        # (conditions, fused step or None, generic derivative or None), rebuilt when the
+        # disturbance schedule changes the conditions.
+        self._dynamics_cache: tuple[object, Callable | None, Callable | None] | None = None
 
     @property
     def time_s(self) -> float:
@@ -70,16 +75,39 @@ class PlantStepper:
     def advance(self, efforts: Sequence[float]) -> tuple[tuple[float, ...], tuple[float, ...]]:
         """Integrate one period from the current step with ``efforts`` held.
 
-        Returns the actuator torque applied (after limits) and the external torque.
+        The held input is the limited actuator torque plus the external torque; the
+        conditions (payload, gravity scale) are those of the schedule at the period's start.
+
+        Parameters
+        ----------
+        efforts : sequence of float, shape (n,)
+            Commanded joint torques, N m, before the plant's effort limits.
+
+        Returns
+        -------
+        actuator : tuple of float, shape (n,)
+            Actuator torque applied after the limits, N m.
+        external : tuple of float, shape (n,)
+            External disturbance torque, N m.
         """
         t = self.time_s
         actuator, external, _ = self.applied_torque(efforts, t)
         conditions = self.schedule.conditions_at(t)
-        if self._dynamics_cache is None or self._dynamics_cache[0] != conditions:
-            self._dynamics_cache = (conditions, arm_derivative(self.model, conditions))
+        cache = self._dynamics_cache
+        if cache is None or cache[0] != conditions:
+            fused = getattr(self.model, "held_step_function", None)
+            if fused is not None:
+                cache = (conditions, fused(conditions), None)
+            else:
+                cache = (conditions, None, arm_derivative(self.model, conditions))
+            self._dynamics_cache = cache
         total = tuple(a + d for a, d in zip(actuator, external))
-        self.state = integrate_held(self._dynamics_cache[1], t, self.state, total,
-                                    self.period_s, self.substeps)
+        step = cache[1]
+        if step is not None:
+            self.state = step(self.state, total, self.period_s, self.substeps)
+        else:
+            self.state = integrate_held(cache[2], t, self.state, total, self.period_s,
+                                        self.substeps)
         self.step_index += 1
         return actuator, external
 
