@@ -2,7 +2,8 @@
 
 Only this module reads or writes message fields. Every ``parse_*`` function validates
 what it reads and raises ``BadInput`` (with a counter key) instead of letting a NaN, a
-wrong name or a malformed array through; every ``*_msg`` function builds a message.
+wrong name or a malformed array through; every ``*_msg`` function builds a message, and
+the ``*Buffer`` classes refill one message per publisher for the per-step topics.
 Time on the wire is integer nanoseconds (``builtin_interfaces/Time``).
 """
 
@@ -10,7 +11,7 @@ from __future__ import annotations
 
 import bisect
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping, MutableSequence, Sequence
 from dataclasses import dataclass
 
 from builtin_interfaces.msg import Duration as DurationMsg
@@ -23,7 +24,8 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from adaptive_joint_ctrl.core.law import LawOutput
 from adaptive_joint_ctrl.core.reference import ReferenceSample
 
-__all__ = ["BadInput", "Clock", "DiagnosticArray", "JointState", "JointTrajectory",
+__all__ = ["BadInput", "Clock", "ClockBuffer", "ControllerStateBuffer", "DiagnosticArray",
+           "EffortBuffer", "JointState", "JointStateBuffer", "JointTrajectory",
            "ReferenceHorizon"]
 
 NS_PER_S = 1_000_000_000
@@ -93,6 +95,87 @@ def joint_state_msg(stamp_ns: int, names: Sequence[str], positions: Sequence[flo
     msg.velocity = [float(v) for v in velocities]
     msg.effort = [float(v) for v in efforts]
     return msg
+
+
+class JointStateBuffer:
+    """One reusable ``sensor_msgs/JointState`` with fixed names, for a per-step publisher.
+
+    rclpy serializes a message inside ``publish``, so one object per publisher can be
+    refilled every step: writing its arrays in place costs ~1 us against ~5 us for a new
+    message (docs/performance.md). Fill, publish, and do not keep the returned message.
+
+    Parameters
+    ----------
+    names : sequence of str
+        Joint names (or labels), fixed for the buffer's life.
+    fields : tuple of str
+        Which of ``position``, ``velocity``, ``effort`` the message carries, each of
+        length ``len(names)``; the others stay empty.
+    """
+
+    def __init__(self, names: Sequence[str],
+                 fields: tuple[str, ...] = ("position", "velocity", "effort")) -> None:
+        unknown = set(fields) - {"position", "velocity", "effort"}
+        if unknown:
+            raise ValueError(f"JointState has no array fields {sorted(unknown)}")
+        self._msg = JointState()
+        self._msg.name = list(names)
+        for field in fields:
+            setattr(self._msg, field, [0.0] * len(names))
+        self._fields = fields
+        self._stamp = self._msg.header.stamp
+
+    def fill(self, stamp_ns: int, positions: Sequence[float] = (),
+             velocities: Sequence[float] = (), efforts: Sequence[float] = ()) -> JointState:
+        """The message stamped ``stamp_ns`` with the given arrays (rad, rad/s, N m); an
+        array of a field the buffer carries must have one value per name."""
+        self._stamp.sec, self._stamp.nanosec = divmod(stamp_ns, NS_PER_S)
+        msg = self._msg
+        for field, values in zip(("position", "velocity", "effort"),
+                                 (positions, velocities, efforts)):
+            if field in self._fields:
+                _write_in_place(getattr(msg, field), values, field)
+        return msg
+
+
+def _write_in_place(target: MutableSequence[float], values: Sequence[float],
+                    field: str) -> None:
+    if len(values) != len(target):
+        raise ValueError(f"{field} needs {len(target)} values, got {len(values)}")
+    for i, value in enumerate(values):
+        target[i] = value
+
+
+class EffortBuffer(JointStateBuffer):
+    """The reusable ``/<joint>/effort`` message of one joint (see ``effort_msg``)."""
+
+    def __init__(self, joint: str) -> None:
+        super().__init__((joint,), ("effort",))
+
+    def effort(self, stamp_ns: int, effort: float) -> JointState:
+        return self.fill(stamp_ns, efforts=(effort,))
+
+
+class ControllerStateBuffer(JointStateBuffer):
+    """The reusable ``/<joint>/controller_state`` message (see ``controller_state_msg``)."""
+
+    def __init__(self) -> None:
+        super().__init__(CONTROLLER_STATE_FIELDS, ("position",))
+
+    def state(self, stamp_ns: int, e: float, edot: float, out: LawOutput) -> JointState:
+        return self.fill(stamp_ns, positions=_controller_state_values(e, edot, out))
+
+
+class ClockBuffer:
+    """The reusable ``/clock`` message of a sim-time publisher."""
+
+    def __init__(self) -> None:
+        self._msg = Clock()
+
+    def clock(self, ns: int) -> Clock:
+        stamp = self._msg.clock
+        stamp.sec, stamp.nanosec = divmod(ns, NS_PER_S)
+        return self._msg
 
 
 def _finite(values: Sequence[float], what: str) -> None:
@@ -204,9 +287,13 @@ def controller_state_msg(stamp_ns: int, e: float, edot: float, out: LawOutput) -
     msg = JointState()
     msg.header.stamp = ns_to_time(stamp_ns)
     msg.name = list(CONTROLLER_STATE_FIELDS)
-    msg.position = [e, edot, out.r, out.k_i, out.k_p, out.k_d, out.k_f, out.effort,
-                    1.0 if out.saturated else 0.0]
+    msg.position = _controller_state_values(e, edot, out)
     return msg
+
+
+def _controller_state_values(e: float, edot: float, out: LawOutput) -> list[float]:
+    return [e, edot, out.r, out.k_i, out.k_p, out.k_d, out.k_f, out.effort,
+            1.0 if out.saturated else 0.0]
 
 
 def parse_controller_state(msg: JointState) -> tuple[int, dict[str, float]]:

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import sys
 import time
-from collections import deque
 from typing import Any
 
 from rcl_interfaces.msg import SetParametersResult
@@ -27,7 +26,7 @@ from adaptive_joint_ctrl.core.controllers import (
     law_types,
 )
 from adaptive_joint_ctrl.core.law import InertiaEstimate, JointLaw, JointSample
-from adaptive_joint_ctrl.node_diagnostics import NodeDiagnostics, spin_node
+from adaptive_joint_ctrl.node_diagnostics import LogHistogram, NodeDiagnostics, spin_node
 from adaptive_joint_ctrl.qos import control_input_qos, reference_qos, telemetry_qos
 from adaptive_joint_ctrl.ros_params import RosParam, declare, law_params, refusal
 
@@ -36,8 +35,6 @@ BAD_KEYS = (conversions.NON_FINITE, conversions.WRONG_JOINT, conversions.BAD_ARR
             conversions.STALE_STAMP, conversions.MISSING_ACCELERATION, MISSING_REFERENCE)
 # Coupled-joint samples kept for the chapter 5 estimate: it needs only the previous one.
 COUPLED_HISTORY = 16
-# Steps over which the compute-time percentiles in /diagnostics are taken.
-TIMING_WINDOW = 2000
 
 
 def node_params() -> tuple[RosParam, ...]:
@@ -48,14 +45,6 @@ def node_params() -> tuple[RosParam, ...]:
                  choices=tuple(sorted(law_types())), read_only=True),
         RosParam("control_period", 0.001, "dt the law integrates over, s", 1e-6, 10.0),
     )
-
-
-def percentile_us(samples_ns: deque, fraction: float) -> float:
-    """The ``fraction`` quantile of ``samples_ns`` in microseconds (0 when empty)."""
-    if not samples_ns:
-        return 0.0
-    ordered = sorted(samples_ns)
-    return ordered[min(len(ordered) - 1, int(fraction * len(ordered)))] / 1000.0
 
 
 class JointControllerNode(Node):
@@ -81,10 +70,13 @@ class JointControllerNode(Node):
         self._previous_stamp_ns: int | None = None
         self._pending: conversions.JointSampleMsg | None = None
         self._coupled_positions: dict[int, float] = {}
-        self._compute_ns: deque = deque(maxlen=TIMING_WINDOW)
+        self._compute_ns = LogHistogram()
         self.diagnostics = NodeDiagnostics(self, BAD_KEYS, ("steps", "saturated",
-                                                            "references", "resets"))
+                                                            "references", "resets"),
+                                           refresh=self._report_timing)
         self._effort_pub = None
+        self._effort_buffer = conversions.EffortBuffer(self.joint)
+        self._state_buffer = conversions.ControllerStateBuffer()
         self._state_pub = self.create_publisher(
             JointState, f"/{self.joint}/controller_state", telemetry_qos())
         self.create_subscription(JointState, f"/{self.joint}/joint_state", self._on_state,
@@ -238,24 +230,23 @@ class JointControllerNode(Node):
             return
         out = self._law.compute(JointSample(sample.position, sample.velocity, ref.position,
                                             ref.velocity, ref.acceleration, inertia), self._dt)
-        self._compute_ns.append(time.perf_counter_ns() - started)
+        self._compute_ns.add(time.perf_counter_ns() - started)
         self._last_stamp_ns = sample.stamp_ns
         self._previous_stamp_ns = sample.stamp_ns
-        self._effort_pub.publish(conversions.effort_msg(sample.stamp_ns, self.joint,
-                                                        out.effort))
-        self._state_pub.publish(conversions.controller_state_msg(
+        self._effort_pub.publish(self._effort_buffer.effort(sample.stamp_ns, out.effort))
+        self._state_pub.publish(self._state_buffer.state(
             sample.stamp_ns, ref.position - sample.position, ref.velocity - sample.velocity,
             out))
         self.diagnostics.count("steps")
         if out.saturated:
             self.diagnostics.count("saturated")
-        self._report_timing()
 
     def _report_timing(self) -> None:
-        if self.diagnostics.counters["steps"] % 100 == 0:
+        if self._compute_ns.count:
             self.diagnostics.set_values({
-                "compute_us_p50": f"{percentile_us(self._compute_ns, 0.5):.2f}",
-                "compute_us_p99": f"{percentile_us(self._compute_ns, 0.99):.2f}"})
+                "compute_us_p50": f"{self._compute_ns.quantile(0.5) / 1e3:.2f}",
+                "compute_us_p99": f"{self._compute_ns.quantile(0.99) / 1e3:.2f}",
+                "compute_us_max": f"{self._compute_ns.max / 1e3:.2f}"})
 
     def _on_reset(self, _request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:

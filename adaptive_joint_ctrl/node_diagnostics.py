@@ -8,6 +8,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 import time
@@ -80,6 +81,61 @@ class Counters:
             self._values[key] = 0
 
 
+class LogHistogram:
+    """Quantiles of a run's durations in O(1) per sample, for a per-step hot path.
+
+    Samples go into logarithmic bins ``relative_width`` wide (a quantile is exact to that
+    relative error, like HdrHistogram); the minimum, maximum and count are exact. A
+    quantile costs one pass over the few hundred bins, so it can be read every second
+    without the sort of a sample window, which at 1 kHz would itself delay a step.
+
+    Parameters
+    ----------
+    relative_width : float
+        Ratio of neighbouring bin edges minus one (0.02 = 2 %), > 0.
+    """
+
+    def __init__(self, relative_width: float = 0.02) -> None:
+        if not relative_width > 0.0:
+            raise ValueError(f"relative_width must be > 0, got {relative_width}")
+        self._log_base = math.log1p(relative_width)
+        self._base = 1.0 + relative_width
+        self.reset()
+
+    def add(self, value: float) -> None:
+        """Record one sample (> 0; smaller values count in the lowest bin)."""
+        index = int(math.log(value) / self._log_base) if value >= 1.0 else 0
+        self._bins[index] = self._bins.get(index, 0) + 1
+        self.count += 1
+        self.min = min(self.min, value)
+        self.max = max(self.max, value)
+
+    def quantile(self, fraction: float) -> float:
+        """The ``fraction`` quantile (0..1): the geometric middle of its bin, clamped to
+        the exact minimum and maximum (exact at 0 and 1); NaN when empty."""
+        if not self.count:
+            return math.nan
+        if fraction <= 0.0:
+            return self.min
+        if fraction >= 1.0:
+            return self.max
+        rank = fraction * (self.count - 1)
+        seen = 0
+        for index in sorted(self._bins):
+            seen += self._bins[index]
+            if seen > rank:
+                middle = self._base ** (index + 0.5) if index else 1.0
+                return min(self.max, max(self.min, middle))
+        return self.max
+
+    def reset(self) -> None:
+        """Forget every sample."""
+        self._bins: dict[int, int] = {}
+        self.count = 0
+        self.min = math.inf
+        self.max = -math.inf
+
+
 class NodeDiagnostics:
     """Counters and extra values of one node, published as one ``DiagnosticStatus``.
 
@@ -95,11 +151,16 @@ class NodeDiagnostics:
         Wall-time period of the ``/diagnostics`` message, s.
     warn_period_s : float
         Rate limit of the warnings of one counter, s.
+    refresh : callable, optional
+        Called before each publication, to set values that are costly to compute per
+        step (percentiles).
     """
 
     def __init__(self, node: Node, bad_keys: tuple[str, ...], keys: tuple[str, ...] = (),
-                 publish_period_s: float = 1.0, warn_period_s: float = 1.0) -> None:
+                 publish_period_s: float = 1.0, warn_period_s: float = 1.0,
+                 refresh: Callable[[], None] | None = None) -> None:
         self._node = node
+        self._refresh = refresh
         self.counters = Counters(keys, bad_keys)
         self._limiter = RateLimiter(warn_period_s)
         self._values: dict[str, str] = {}
@@ -156,6 +217,8 @@ class NodeDiagnostics:
 
     def publish(self) -> None:
         """Publish the status now."""
+        if self._refresh is not None:
+            self._refresh()
         level, message, values = self.status_fields()
         stamp_ns = self._node.get_clock().now().nanoseconds
         self._publisher.publish(conversions.diagnostic_array_msg(

@@ -6,7 +6,8 @@ Roles, each its own process::
     python benchmarks/ros_bare_transport.py plant N_STEPS shoulder elbow
     python benchmarks/ros_bare_transport.py controller JOINT
 
-The plant prints ``steps_per_wall_s=<float>`` when its N steps are done.
+The plant prints ``process_cpu_us_per_step=<int> steps_per_wall_s=<float>`` when its N
+steps are done.
 """
 
 from __future__ import annotations
@@ -36,13 +37,19 @@ def run_plant(n_steps: int, joints: list[str]) -> None:
     got: set[str] = set()
     step = [0]
     zeros = [0.0] * len(joints)
+    # The messages are filled the way the nodes fill theirs (conversions' buffers).
+    joint_buffers = [conversions.JointStateBuffer((j,)) for j in joints]
+    states_buffer = conversions.JointStateBuffer(joints)
+    applied_buffer = conversions.JointStateBuffer(joints, ("effort",))
+    disturbance_buffer = conversions.JointStateBuffer(joints, ("effort",))
+    clock_buffer = conversions.ClockBuffer()
 
     def publish_state() -> None:
         stamp = step[0] * PERIOD_NS
-        for j, pub in zip(joints, joint_pubs):
-            pub.publish(conversions.joint_state_msg(stamp, (j,), (0.0,), (0.0,), (0.0,)))
-        clock.publish(conversions.clock_msg(stamp))
-        states.publish(conversions.joint_state_msg(stamp, joints, zeros, zeros, zeros))
+        for buffer, pub in zip(joint_buffers, joint_pubs):
+            pub.publish(buffer.fill(stamp, (0.0,), (0.0,), (0.0,)))
+        clock.publish(clock_buffer.clock(stamp))
+        states.publish(states_buffer.fill(stamp, zeros, zeros, zeros))
 
     def on_effort(joint: str, _msg) -> None:
         got.add(joint)
@@ -53,8 +60,8 @@ def run_plant(n_steps: int, joints: list[str]) -> None:
         step[0] += 1
         if step[0] < n_steps:
             publish_state()
-        applied.publish(conversions.joint_state_msg(stamp, joints, efforts=zeros))
-        disturbance.publish(conversions.joint_state_msg(stamp, joints, efforts=zeros))
+        applied.publish(applied_buffer.fill(stamp, efforts=zeros))
+        disturbance.publish(disturbance_buffer.fill(stamp, efforts=zeros))
 
     subs = [node.create_subscription(JointState, f"/{j}/effort",
                                      lambda m, j=j: on_effort(j, m), control_input_qos())
@@ -64,12 +71,14 @@ def run_plant(n_steps: int, joints: list[str]) -> None:
     while not (all(s.get_publisher_count() for s in subs)
                and all(p.get_subscription_count() for p in joint_pubs)):
         executor.spin_once(timeout_sec=0.05)
-    started = time.monotonic()
+    started, started_cpu = time.monotonic(), time.process_time()
     publish_state()
     while step[0] < n_steps:
         executor.spin_once(timeout_sec=0.5)
     wall = time.monotonic() - started
-    print(f"steps_per_wall_s={n_steps / wall:.1f}", flush=True)
+    cpu_us = 1e6 * (time.process_time() - started_cpu) / n_steps
+    print(f"process_cpu_us_per_step={cpu_us:.0f} steps_per_wall_s={n_steps / wall:.1f}",
+          flush=True)
 
 
 def run_controller(joint: str) -> None:
@@ -77,11 +86,13 @@ def run_controller(joint: str) -> None:
     effort = node.create_publisher(JointState, f"/{joint}/effort", telemetry_qos())
     state = node.create_publisher(JointState, f"/{joint}/controller_state", telemetry_qos())
     out = LawOutput(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False)
+    effort_buffer = conversions.EffortBuffer(joint)
+    state_buffer = conversions.ControllerStateBuffer()
 
     def on_state(msg) -> None:
         stamp = conversions.time_to_ns(msg.header.stamp)
-        effort.publish(conversions.effort_msg(stamp, joint, 0.0))
-        state.publish(conversions.controller_state_msg(stamp, 0.0, 0.0, out))
+        effort.publish(effort_buffer.effort(stamp, 0.0))
+        state.publish(state_buffer.state(stamp, 0.0, 0.0, out))
 
     node.create_subscription(JointState, f"/{joint}/joint_state", on_state,
                              control_input_qos())

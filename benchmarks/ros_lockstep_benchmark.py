@@ -30,8 +30,9 @@ from adaptive_joint_ctrl.ros_params import write_params_file
 HERE = Path(__file__).resolve().parent
 
 
-def bare_limit(n_steps: int, joints: list[str]) -> float:
-    """Steps per wall second of the empty-callback topology."""
+def bare_limit(n_steps: int, joints: list[str]) -> dict[str, float]:
+    """Steps per wall second of the empty-callback topology, and the plant's process CPU
+    per step (us)."""
     script = str(HERE / "ros_bare_transport.py")
     children = [Child(j, subprocess.Popen([sys.executable, script, "controller", j]),
                       Path(os.devnull)) for j in joints]
@@ -40,13 +41,16 @@ def bare_limit(n_steps: int, joints: list[str]) -> float:
                              capture_output=True, text=True, timeout=600).stdout
     finally:
         stop_children(children)
-    return float(out.strip().split("=")[1])
+    return {key: float(value) for key, value in
+            (item.split("=") for item in out.split())}
 
 
-def four_processes(name: str, duration: float, mode: str = "lockstep") -> tuple[float, str]:
+def four_processes(name: str, duration: float, mode: str = "lockstep"
+                   ) -> tuple[float, float, str]:
     """Steps per wall second of reference, two controllers and plant alone (no reader
-    other than the controllers: the topology of the bare limit), and the plant's closing
-    log line (with deadline misses and latency in realtime mode)."""
+    other than the controllers: the topology of the bare limit), the plant's process CPU
+    per step (us), and its closing log line (with deadline misses and latency in realtime
+    mode)."""
     scenario = load_scenario(name, {"timing.duration_s": duration})
     with tempfile.TemporaryDirectory() as out:
         params = write_params_file(scenario, Path(out) / "params.yaml")
@@ -60,9 +64,10 @@ def four_processes(name: str, duration: float, mode: str = "lockstep") -> tuple[
             log = Path(out) / "logs" / "plant_sim.log"
             deadline = time.monotonic() + 120
             while time.monotonic() < deadline:
-                found = re.search(r"\((\d+) steps per wall second\)(.*)", log.read_text())
+                found = re.search(r"\((\d+) steps per wall second; (\d+) us of process CPU "
+                                  r"per step\)(.*)", log.read_text())
                 if found:
-                    return float(found.group(1)), found.group(0)
+                    return float(found.group(1)), float(found.group(2)), found.group(0)
                 time.sleep(0.2)
             raise RuntimeError("the plant did not finish")
         finally:
@@ -117,12 +122,16 @@ def main() -> None:
     joints = list(load_scenario("sim4_all").joint_names)
     system, bare, bringup = [], [], []
     for round_ in range(args.rounds):
-        bare.append(bare_limit(args.steps, joints))
-        system.append(four_processes("sim4_all", args.steps / 1000.0)[0])
+        bare_run = bare_limit(args.steps, joints)
+        bare.append(bare_run["steps_per_wall_s"])
+        steps_per_s, plant_cpu, _ = four_processes("sim4_all", args.steps / 1000.0)
+        system.append(steps_per_s)
         diag = system_run("sim4_all", args.steps / 1000.0, "lockstep")
         bringup.append(float(diag["steps_per_wall_s"]))
         print(f"round {round_ + 1}: 4-process system {system[-1]:.0f} steps/s, bare transport "
-              f"{bare[-1]:.0f} steps/s, ratio {system[-1] / bare[-1]:.2f}; full bring-up "
+              f"{bare[-1]:.0f} steps/s, ratio {system[-1] / bare[-1]:.2f}; plant process CPU "
+              f"per step {plant_cpu:.0f} us (bare {bare_run['process_cpu_us_per_step']:.0f} "
+              f"us); full bring-up "
               f"(+ collector process) {bringup[-1]:.0f} steps/s, plant latency p50/p99 "
               f"{diag['latency_us_p50']}/{diag['latency_us_p99']} us; "
               + "; ".join(f"{k} {v}" for k, v in diag.items() if "compute" in k))
@@ -137,7 +146,7 @@ def main() -> None:
           f"{rt['deadline_misses']} (rate {rt['deadline_miss_rate']}, target < 0.005), "
           f"latency p50/p99/max {rt['latency_us_p50']}/{rt['latency_us_p99']}/"
           f"{rt['latency_us_max']} us")
-    _, alone = four_processes(args.realtime_scenario, args.realtime_s, "realtime")
+    *_, alone = four_processes(args.realtime_scenario, args.realtime_s, "realtime")
     print(f"realtime 1 kHz {args.realtime_scenario}, the 4 processes alone (no collector): "
           f"{alone}")
     p50, p99 = law_compute_us()

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import sys
 import time
-from collections import deque
 from collections.abc import Sequence
 from typing import Any
 
@@ -34,7 +33,7 @@ from adaptive_joint_ctrl import conversions
 from adaptive_joint_ctrl.conversions import BadInput, JointState
 from adaptive_joint_ctrl.core.scenario import disturbance_from_dict
 from adaptive_joint_ctrl.core.simulation import DIVERGENCE_SPEED_RAD_S, PlantStepper
-from adaptive_joint_ctrl.node_diagnostics import NodeDiagnostics, spin_node
+from adaptive_joint_ctrl.node_diagnostics import LogHistogram, NodeDiagnostics, spin_node
 from adaptive_joint_ctrl.qos import clock_qos, control_input_qos, default_qos, telemetry_qos
 from adaptive_joint_ctrl.ros_params import RosParam, declare, refusal
 from plant_sim.disturbances import DisturbanceSchedule
@@ -46,7 +45,6 @@ BAD_KEYS = (conversions.NON_FINITE, conversions.WRONG_JOINT, conversions.BAD_ARR
             conversions.STALE_STAMP, DUPLICATE_EFFORT, PUBLISHER_CONFLICT)
 OTHER_KEYS = ("steps", "effort_timeouts", "safe_actions", "deadline_misses", "late_efforts",
               "saturated", "resets", "external_torques")
-LATENCY_WINDOW = 10000
 SAFE_ACTIONS = ("hold", "zero", "damping")
 MODELS = ("puma560_2link",)
 
@@ -121,15 +119,17 @@ class PlantSimNode(Node):
         self.n_steps = int(round(cfg["duration"] / cfg["control_period"]))
         self.stepper = self._build_stepper(cfg)
         self.realtime = cfg["timing_mode"] == "realtime"
-        self.diagnostics = NodeDiagnostics(self, BAD_KEYS, OTHER_KEYS)
+        self.diagnostics = NodeDiagnostics(self, BAD_KEYS, OTHER_KEYS,
+                                           refresh=self._report_latency)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._latency_ns: deque = deque(maxlen=LATENCY_WINDOW)
+        self._latency_ns = LogHistogram()
         self._external_runtime = [0.0] * n
         self._create_interfaces()
         self._reset_loop()
         self.started = False
         self.finished = False
         self._started_at = time.monotonic()
+        self._started_cpu = time.process_time()
         self._start_requested = cfg["autostart"]
         self._ready_timer = self.create_timer(0.01, self._check_ready, clock=self._steady)
         if self.realtime:
@@ -185,6 +185,12 @@ class PlantSimNode(Node):
                                      lambda msg, j=j: self._on_effort(j, msg),
                                      control_input_qos())
             for j in self.joint_names]
+        self._joint_index = {j: i for i, j in enumerate(self.joint_names)}
+        self._joint_buffers = [conversions.JointStateBuffer((j,)) for j in self.joint_names]
+        self._states_buffer = conversions.JointStateBuffer(self.joint_names)
+        self._applied_buffer = conversions.JointStateBuffer(self.joint_names, ("effort",))
+        self._disturbance_buffer = conversions.JointStateBuffer(self.joint_names, ("effort",))
+        self._clock_buffer = conversions.ClockBuffer()
         self.create_subscription(JointState, "/external_torque", self._on_external,
                                  default_qos())
         self.create_service(Trigger, "~/reset", self._on_reset)
@@ -230,6 +236,7 @@ class PlantSimNode(Node):
             return
         self.started = True
         self._started_at = time.monotonic()
+        self._started_cpu = time.process_time()
         self.destroy_timer(self._ready_timer)
         self.get_logger().info("graph ready: stepping")
         self._publish_state()
@@ -249,7 +256,7 @@ class PlantSimNode(Node):
         except BadInput as error:
             self.diagnostics.bad_input(error.kind, f"/{joint}/effort rejected: {error}")
             return
-        j = self.joint_names.index(joint)
+        j = self._joint_index[joint]
         if self._effort_subs[j].get_publisher_count() > 1:
             self._conflicted.add(joint)
             self.diagnostics.bad_input(PUBLISHER_CONFLICT, f"/{joint}/effort has "
@@ -269,7 +276,7 @@ class PlantSimNode(Node):
         self._latest_effort[j] = effort
         self._latest_effort_at[j] = self.stepper.step_index
         self._latest_effort_stamp[j] = stamp_ns // self.period_ns
-        self._latency_ns.append(int(1e9 * (time.monotonic() - self._published_at)))
+        self._latency_ns.add(1e9 * (time.monotonic() - self._published_at))
         if not self.realtime:
             self._try_advance()
 
@@ -386,16 +393,14 @@ class PlantSimNode(Node):
             self.diagnostics.count("saturated", saturated)
         self._efforts = {}
         self._conflicted = set()
-        finished = self._diverged() or (self.n_steps and self.stepper.step_index >= self.n_steps)
+        diverged = self._diverged()
+        finished = diverged or (self.n_steps and self.stepper.step_index >= self.n_steps)
         if not finished:
             self._publish_state()  # first: it is the loop's critical path
-        self._applied_pub.publish(conversions.joint_state_msg(
-            stamp_ns, self.joint_names, efforts=applied))
-        self._disturbance_pub.publish(conversions.joint_state_msg(
-            stamp_ns, self.joint_names, efforts=total_external))
-        if self.stepper.step_index % 500 == 0:
-            self._report_latency()
-        if self._diverged():
+        self._applied_pub.publish(self._applied_buffer.fill(stamp_ns, efforts=applied))
+        self._disturbance_pub.publish(self._disturbance_buffer.fill(
+            stamp_ns, efforts=total_external))
+        if diverged:
             self._finish(f"diverged at {self.stepper.time_s} s", diverged=True)
         elif finished:
             self._finish(f"finished {self.n_steps} steps")
@@ -428,12 +433,10 @@ class PlantSimNode(Node):
         self._awaiting_ns = stamp_ns
         self._published_at = time.monotonic()
         # The controllers' inputs first: they are the loop's critical path.
-        for j, (name, pub) in enumerate(zip(self.joint_names, self._joint_pubs)):
-            pub.publish(conversions.joint_state_msg(stamp_ns, (name,), (q[j],), (qd[j],),
-                                                    (self._last_applied[j],)))
-        self._clock_pub.publish(conversions.clock_msg(stamp_ns))
-        self._states_pub.publish(conversions.joint_state_msg(
-            stamp_ns, self.joint_names, q, qd, self._last_applied))
+        for j, (buffer, pub) in enumerate(zip(self._joint_buffers, self._joint_pubs)):
+            pub.publish(buffer.fill(stamp_ns, (q[j],), (qd[j],), (self._last_applied[j],)))
+        self._clock_pub.publish(self._clock_buffer.clock(stamp_ns))
+        self._states_pub.publish(self._states_buffer.fill(stamp_ns, q, qd, self._last_applied))
 
     def _finish(self, message: str, diverged: bool = False) -> None:
         self.finished = True
@@ -442,10 +445,13 @@ class PlantSimNode(Node):
         self._states_pub.wait_for_all_acked(
             Duration(seconds=self.get_parameter("ack_timeout").value))
         wall = time.monotonic() - self._started_at
+        steps = max(1, self.stepper.step_index)
+        cpu_us = 1e6 * (time.process_time() - self._started_cpu) / steps
         self.diagnostics.set_values({"state": "diverged" if diverged else "finished",
                                      "final_step": self.stepper.step_index,
                                      "run_wall_s": f"{wall:.3f}",
-                                     "steps_per_wall_s": f"{self.stepper.step_index / wall:.1f}"})
+                                     "steps_per_wall_s": f"{self.stepper.step_index / wall:.1f}",
+                                     "process_cpu_us_per_step": f"{cpu_us:.0f}"})
         self._report_latency()
         self.diagnostics.publish()
         timing = ""
@@ -456,17 +462,18 @@ class PlantSimNode(Node):
                       + "/".join(values.get(f"latency_us_{q}", "n/a")
                                  for q in ("p50", "p99", "max")) + " us")
         (self.get_logger().error if diverged else self.get_logger().info)(
-            f"{message} ({self.stepper.step_index / wall:.0f} steps per wall second){timing}")
+            f"{message} ({self.stepper.step_index / wall:.0f} steps per wall second; "
+            f"{cpu_us:.0f} us of process CPU per step){timing}")
 
     def _report_latency(self) -> None:
-        ordered = sorted(self._latency_ns)
-        if not ordered:
+        latency = self._latency_ns
+        if not latency.count:
             return
         steps = max(1, self.diagnostics.counters["steps"])
         self.diagnostics.set_values({
-            "latency_us_p50": f"{ordered[len(ordered) // 2] / 1e3:.1f}",
-            "latency_us_p99": f"{ordered[int(0.99 * (len(ordered) - 1))] / 1e3:.1f}",
-            "latency_us_max": f"{ordered[-1] / 1e3:.1f}",
+            "latency_us_p50": f"{latency.quantile(0.5) / 1e3:.1f}",
+            "latency_us_p99": f"{latency.quantile(0.99) / 1e3:.1f}",
+            "latency_us_max": f"{latency.max / 1e3:.1f}",
             "deadline_miss_rate": f"{self.diagnostics.counters['deadline_misses'] / steps:.6f}",
         })
 
