@@ -1,84 +1,155 @@
-"""The bare transport limit of the lockstep loop: the same processes, topics, QoS and
+"""The bare transport limit of the control loop: the same processes, topics, QoS and
 message types as plant_sim + joint_controller, with empty callbacks (no dynamics, no law).
 
 Roles, each its own process::
 
     python benchmarks/ros_bare_transport.py plant N_STEPS shoulder elbow
+    python benchmarks/ros_bare_transport.py plant-realtime N_TICKS PERIOD_S shoulder elbow
     python benchmarks/ros_bare_transport.py controller JOINT
 
-The plant prints ``process_cpu_us_per_step=<int> steps_per_wall_s=<float>`` when its N
-steps are done.
+``plant`` is lockstep: it publishes the next state as soon as every joint answered.
+``plant-realtime`` publishes on a steady wall-clock timer, as plant_sim's realtime mode,
+and counts a deadline miss when a tick comes before every joint answered the last state.
+When done the plant prints ``key=value`` pairs: ``process_cpu_us_per_step`` and
+``steps_per_wall_s``, and for realtime ``deadline_miss_rate`` and ``latency_us_p50``,
+``_p99``, ``_max`` (state publication to effort arrival).
 """
 
 from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Callable
 
 import rclpy
 import rclpy.experimental
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
 
 from adaptive_joint_ctrl import conversions
 from adaptive_joint_ctrl.conversions import JointState
 from adaptive_joint_ctrl.core.law import LawOutput
+from adaptive_joint_ctrl.node_diagnostics import LogHistogram
 from adaptive_joint_ctrl.qos import clock_qos, control_input_qos, telemetry_qos
 
-PERIOD_NS = 1_000_000
+
+class BarePlant:
+    """The plant's publishers and buffers, filled the way plant_sim fills them."""
+
+    def __init__(self, node: Node, joints: list[str], period_ns: int) -> None:
+        self.joints = joints
+        self.period_ns = period_ns
+        self.step = 0
+        self._zeros = [0.0] * len(joints)
+        self.joint_pubs = [node.create_publisher(JointState, f"/{j}/joint_state",
+                                                 telemetry_qos()) for j in joints]
+        self._states = node.create_publisher(JointState, "/joint_states", telemetry_qos())
+        self._clock = node.create_publisher(conversions.Clock, "/clock", clock_qos())
+        self._applied = node.create_publisher(JointState, "/applied_effort", telemetry_qos())
+        self._disturbance = node.create_publisher(JointState, "/disturbance", telemetry_qos())
+        self._joint_buffers = [conversions.JointStateBuffer((j,)) for j in joints]
+        self._states_buffer = conversions.JointStateBuffer(joints)
+        self._applied_buffer = conversions.JointStateBuffer(joints, ("effort",))
+        self._disturbance_buffer = conversions.JointStateBuffer(joints, ("effort",))
+        self._clock_buffer = conversions.ClockBuffer()
+
+    def publish_state(self) -> None:
+        stamp = self.step * self.period_ns
+        for buffer, pub in zip(self._joint_buffers, self.joint_pubs):
+            pub.publish(buffer.fill(stamp, (0.0,), (0.0,), (0.0,)))
+        self._clock.publish(self._clock_buffer.clock(stamp))
+        self._states.publish(self._states_buffer.fill(stamp, self._zeros, self._zeros,
+                                                      self._zeros))
+
+    def publish_applied(self, stamp: int) -> None:
+        self._applied.publish(self._applied_buffer.fill(stamp, efforts=self._zeros))
+        self._disturbance.publish(self._disturbance_buffer.fill(stamp, efforts=self._zeros))
+
+
+def subscribe_efforts(node: Node, joints: list[str], on_effort: Callable) -> list:
+    return [node.create_subscription(JointState, f"/{j}/effort",
+                                     lambda m, j=j: on_effort(j, m), control_input_qos())
+            for j in joints]
+
+
+def wait_for_graph(executor, subs: list, pubs: list) -> None:
+    deadline = time.monotonic() + 60.0
+    while not (all(s.get_publisher_count() for s in subs)
+               and all(p.get_subscription_count() for p in pubs)):
+        if time.monotonic() > deadline:
+            raise RuntimeError("the bare controllers did not appear within 60 s")
+        executor.spin_once(timeout_sec=0.05)
 
 
 def run_plant(n_steps: int, joints: list[str]) -> None:
     node = rclpy.create_node("bare_plant")
-    joint_pubs = [node.create_publisher(JointState, f"/{j}/joint_state", telemetry_qos())
-                  for j in joints]
-    states = node.create_publisher(JointState, "/joint_states", telemetry_qos())
-    clock = node.create_publisher(conversions.Clock, "/clock", clock_qos())
-    applied = node.create_publisher(JointState, "/applied_effort", telemetry_qos())
-    disturbance = node.create_publisher(JointState, "/disturbance", telemetry_qos())
+    plant = BarePlant(node, joints, 1_000_000)
     got: set[str] = set()
-    step = [0]
-    zeros = [0.0] * len(joints)
-    # The messages are filled the way the nodes fill theirs (conversions' buffers).
-    joint_buffers = [conversions.JointStateBuffer((j,)) for j in joints]
-    states_buffer = conversions.JointStateBuffer(joints)
-    applied_buffer = conversions.JointStateBuffer(joints, ("effort",))
-    disturbance_buffer = conversions.JointStateBuffer(joints, ("effort",))
-    clock_buffer = conversions.ClockBuffer()
-
-    def publish_state() -> None:
-        stamp = step[0] * PERIOD_NS
-        for buffer, pub in zip(joint_buffers, joint_pubs):
-            pub.publish(buffer.fill(stamp, (0.0,), (0.0,), (0.0,)))
-        clock.publish(clock_buffer.clock(stamp))
-        states.publish(states_buffer.fill(stamp, zeros, zeros, zeros))
 
     def on_effort(joint: str, _msg) -> None:
         got.add(joint)
         if len(got) < len(joints):
             return
         got.clear()
-        stamp = step[0] * PERIOD_NS
-        step[0] += 1
-        if step[0] < n_steps:
-            publish_state()
-        applied.publish(applied_buffer.fill(stamp, efforts=zeros))
-        disturbance.publish(disturbance_buffer.fill(stamp, efforts=zeros))
+        stamp = plant.step * plant.period_ns
+        plant.step += 1
+        if plant.step < n_steps:
+            plant.publish_state()
+        plant.publish_applied(stamp)
 
-    subs = [node.create_subscription(JointState, f"/{j}/effort",
-                                     lambda m, j=j: on_effort(j, m), control_input_qos())
-            for j in joints]
+    subs = subscribe_efforts(node, joints, on_effort)
     executor = rclpy.experimental.EventsExecutor()
     executor.add_node(node)
-    while not (all(s.get_publisher_count() for s in subs)
-               and all(p.get_subscription_count() for p in joint_pubs)):
-        executor.spin_once(timeout_sec=0.05)
+    wait_for_graph(executor, subs, plant.joint_pubs)
     started, started_cpu = time.monotonic(), time.process_time()
-    publish_state()
-    while step[0] < n_steps:
+    plant.publish_state()
+    while plant.step < n_steps:
         executor.spin_once(timeout_sec=0.5)
-    wall = time.monotonic() - started
-    cpu_us = 1e6 * (time.process_time() - started_cpu) / n_steps
-    print(f"process_cpu_us_per_step={cpu_us:.0f} steps_per_wall_s={n_steps / wall:.1f}",
-          flush=True)
+    report(n_steps, time.monotonic() - started, time.process_time() - started_cpu)
+
+
+def run_plant_realtime(n_ticks: int, period_s: float, joints: list[str]) -> None:
+    node = rclpy.create_node("bare_plant")
+    plant = BarePlant(node, joints, int(round(period_s * 1e9)))
+    answered: set[str] = set()
+    latency = LogHistogram()
+    misses = [0]
+    published_at = [0.0]
+
+    def on_tick() -> None:
+        if plant.step >= n_ticks:
+            return
+        if plant.step and len(answered) < len(joints):
+            misses[0] += 1
+        answered.clear()
+        published_at[0] = time.monotonic()
+        plant.publish_state()
+        plant.publish_applied(plant.step * plant.period_ns)
+        plant.step += 1
+
+    def on_effort(joint: str, msg) -> None:
+        if conversions.time_to_ns(msg.header.stamp) == (plant.step - 1) * plant.period_ns:
+            answered.add(joint)
+            latency.add(1e9 * (time.monotonic() - published_at[0]))
+
+    subs = subscribe_efforts(node, joints, on_effort)
+    executor = rclpy.experimental.EventsExecutor()
+    executor.add_node(node)
+    wait_for_graph(executor, subs, plant.joint_pubs)
+    started, started_cpu = time.monotonic(), time.process_time()
+    node.create_timer(period_s, on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+    while plant.step < n_ticks:
+        executor.spin_once(timeout_sec=0.5)
+    report(n_ticks, time.monotonic() - started, time.process_time() - started_cpu,
+           {"deadline_miss_rate": f"{misses[0] / n_ticks:.6f}",
+            **{f"latency_us_{q}": f"{latency.quantile(f) / 1e3:.1f}"
+               for q, f in (("p50", 0.5), ("p99", 0.99), ("max", 1.0))}})
+
+
+def report(steps: int, wall_s: float, cpu_s: float, extra: dict | None = None) -> None:
+    values = {"process_cpu_us_per_step": f"{1e6 * cpu_s / steps:.0f}",
+              "steps_per_wall_s": f"{steps / wall_s:.1f}", **(extra or {})}
+    print(" ".join(f"{k}={v}" for k, v in values.items()), flush=True)
 
 
 def run_controller(joint: str) -> None:
@@ -107,6 +178,8 @@ def main() -> None:
     try:
         if sys.argv[1] == "plant":
             run_plant(int(sys.argv[2]), sys.argv[3:])
+        elif sys.argv[1] == "plant-realtime":
+            run_plant_realtime(int(sys.argv[2]), float(sys.argv[3]), sys.argv[4:])
         else:
             run_controller(sys.argv[2])
     except KeyboardInterrupt:

@@ -1,7 +1,8 @@
 """Lockstep throughput of the distributed system beside the bare transport limit, the
-realtime mode at 1 kHz, and the controller's compute time per step.
+realtime mode at 1 kHz and 500 Hz beside the bare transport in the same mode, and the
+controller's compute time per step.
 
-    .venv/bin/python benchmarks/ros_lockstep_benchmark.py [--rounds 2] [--steps 3000]
+    .venv/bin/python benchmarks/ros_lockstep_benchmark.py [--rounds 3] [--steps 3000]
 
 Prints figures and ratios (no assertions): see docs/performance.md. It uses its own
 ROS_DOMAIN_ID (default 222) on localhost.
@@ -30,14 +31,17 @@ from adaptive_joint_ctrl.ros_params import write_params_file
 HERE = Path(__file__).resolve().parent
 
 
-def bare_limit(n_steps: int, joints: list[str]) -> dict[str, float]:
-    """Steps per wall second of the empty-callback topology, and the plant's process CPU
-    per step (us)."""
+def bare_limit(n_steps: int, joints: list[str], period_s: float | None = None
+               ) -> dict[str, float]:
+    """The empty-callback topology's figures (``ros_bare_transport.py``): lockstep, or
+    realtime on a ``period_s`` timer. Keys as printed by its plant."""
     script = str(HERE / "ros_bare_transport.py")
     children = [Child(j, subprocess.Popen([sys.executable, script, "controller", j]),
                       Path(os.devnull)) for j in joints]
+    role = ["plant", str(n_steps)] if period_s is None else [
+        "plant-realtime", str(n_steps), str(period_s)]
     try:
-        out = subprocess.run([sys.executable, script, "plant", str(n_steps), *joints],
+        out = subprocess.run([sys.executable, script, *role, *joints],
                              capture_output=True, text=True, timeout=600).stdout
     finally:
         stop_children(children)
@@ -45,13 +49,31 @@ def bare_limit(n_steps: int, joints: list[str]) -> dict[str, float]:
             (item.split("=") for item in out.split())}
 
 
-def four_processes(name: str, duration: float, mode: str = "lockstep"
-                   ) -> tuple[float, float, str]:
-    """Steps per wall second of reference, two controllers and plant alone (no reader
-    other than the controllers: the topology of the bare limit), the plant's process CPU
-    per step (us), and its closing log line (with deadline misses and latency in realtime
-    mode)."""
-    scenario = load_scenario(name, {"timing.duration_s": duration})
+def closing_figures(line: str) -> dict[str, float]:
+    """The plant's closing log line to its figures (see PlantSimNode._finish)."""
+    patterns = {"steps_per_wall_s": r"\((\d+) steps per wall second",
+                "process_cpu_us_per_step": r"(\d+) us of process CPU per step",
+                "deadline_miss_rate": r"\(rate ([\d.]+)\)",
+                "latency_us": r"latency p50/p99/max ([\d.]+/[\d.]+/[\d.]+) us"}
+    figures: dict[str, float] = {}
+    for key, pattern in patterns.items():
+        found = re.search(pattern, line)
+        if found and key == "latency_us":
+            for q, value in zip(("p50", "p99", "max"), found.group(1).split("/")):
+                figures[f"latency_us_{q}"] = float(value)
+        elif found:
+            figures[key] = float(found.group(1))
+    return figures
+
+
+def four_processes(name: str, duration: float, mode: str = "lockstep",
+                   period_s: float | None = None) -> dict[str, float]:
+    """Reference, two controllers and plant alone (no reader other than the controllers:
+    the topology of the bare limit): the figures of the plant's closing log line."""
+    overrides = {"timing.duration_s": duration}
+    if period_s is not None:
+        overrides["timing.control_period_s"] = period_s
+    scenario = load_scenario(name, overrides)
     with tempfile.TemporaryDirectory() as out:
         params = write_params_file(scenario, Path(out) / "params.yaml")
         children = []
@@ -64,10 +86,9 @@ def four_processes(name: str, duration: float, mode: str = "lockstep"
             log = Path(out) / "logs" / "plant_sim.log"
             deadline = time.monotonic() + 120
             while time.monotonic() < deadline:
-                found = re.search(r"\((\d+) steps per wall second; (\d+) us of process CPU "
-                                  r"per step\)(.*)", log.read_text())
+                found = re.search(r"\(\d+ steps per wall second.*", log.read_text())
                 if found:
-                    return float(found.group(1)), float(found.group(2)), found.group(0)
+                    return closing_figures(found.group(0))
                 time.sleep(0.2)
             raise RuntimeError("the plant did not finish")
         finally:
@@ -106,49 +127,73 @@ def law_compute_us(n_steps: int = 3000, repeats: int = 5) -> tuple[float, float]
     return timings[len(timings) // 2] / 1e3, timings[int(0.99 * len(timings))] / 1e3
 
 
+def lockstep_rounds(rounds: int, n_steps: int, joints: list[str]) -> None:
+    system, bare, bringup = [], [], []
+    for round_ in range(rounds):
+        bare_run = bare_limit(n_steps, joints)
+        bare.append(bare_run["steps_per_wall_s"])
+        run = four_processes("sim4_all", n_steps / 1000.0)
+        system.append(run["steps_per_wall_s"])
+        diag = system_run("sim4_all", n_steps / 1000.0, "lockstep")
+        bringup.append(float(diag["steps_per_wall_s"]))
+        print(f"round {round_ + 1}: 4-process system {system[-1]:.0f} steps/s, bare transport "
+              f"{bare[-1]:.0f} steps/s, ratio {system[-1] / bare[-1]:.2f}; plant process CPU "
+              f"per step {run['process_cpu_us_per_step']:.0f} us (bare "
+              f"{bare_run['process_cpu_us_per_step']:.0f} us); full bring-up (+ collector "
+              f"process) {bringup[-1]:.0f} steps/s; "
+              + "; ".join(f"{k} {v}" for k, v in diag.items() if "compute" in k), flush=True)
+    s, b = statistics.median(system), statistics.median(bare)
+    ratios = [x / y for x, y in zip(system, bare)]
+    print(f"lockstep sim4_all, 4 processes: median {s:.0f} steps/s = {s / 1000:.2f}x real time "
+          f"at 1 ms; bare transport limit median {b:.0f} steps/s; ratio of the medians "
+          f"{s / b:.2f}, per round {min(ratios):.2f} to {max(ratios):.2f} (targets: ratio >= "
+          f"0.8, >= 1.5x real time); bring-up with its collector: median "
+          f"{statistics.median(bringup):.0f} steps/s", flush=True)
+
+
+def realtime_row(label: str, figures: dict[str, float]) -> str:
+    return (f"{label}: {figures['steps_per_wall_s']:.0f} ticks/s, deadline-miss rate "
+            f"{figures['deadline_miss_rate']:.4f} (target < 0.005), latency p50/p99/max "
+            f"{figures['latency_us_p50']:.0f}/{figures['latency_us_p99']:.0f}/"
+            f"{figures['latency_us_max']:.0f} us, plant process CPU "
+            f"{figures['process_cpu_us_per_step']:.0f} us per tick")
+
+
+def realtime_rounds(scenario: str, seconds: float, periods: list[float],
+                    joints: list[str]) -> None:
+    for period in periods:
+        n_ticks = int(round(seconds / period))
+        rate = f"{1 / period:.0f} Hz"
+        print(realtime_row(f"realtime {rate}, bare transport", bare_limit(
+            n_ticks, joints, period)), flush=True)
+        print(realtime_row(f"realtime {rate}, {scenario}, 4 processes", four_processes(
+            scenario, seconds, "realtime", period)), flush=True)
+    rt = system_run(scenario, seconds, "realtime")
+    print(f"realtime 1 kHz {scenario} through the bring-up (+ collector): {rt['steps']} "
+          f"steps, state {rt.get('state')}, deadline misses {rt['deadline_misses']} (rate "
+          f"{rt['deadline_miss_rate']}), latency p50/p99/max {rt['latency_us_p50']}/"
+          f"{rt['latency_us_p99']}/{rt['latency_us_max']} us", flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--rounds", type=int, default=2)
+    parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--steps", type=int, default=3000)
     parser.add_argument("--realtime-s", type=float, default=3.0)
-    # In realtime mode the effort answering state k is applied from tick k+1 on: a
-    # one-period delay that sim1_p1's thesis gains, already at the sampled-data limit at
-    # 1 ms (docs/comparison.md), do not survive. sim1_p3 has the margin to run to the end.
+    parser.add_argument("--realtime-periods", default="0.001,0.002",
+                        help="comma-separated control periods of the realtime runs, s")
+    # sim1_p1's thesis gains are at the sampled-data limit at 1 ms (docs/comparison.md):
+    # the efforts a deadline miss holds one more period are enough to make it diverge.
+    # sim1_p3 has the margin to run to the end, so its miss rate is over the whole run.
     parser.add_argument("--realtime-scenario", default="sim1_p3")
     args = parser.parse_args()
     os.environ.setdefault("ROS_DOMAIN_ID", "222")
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()}")
     joints = list(load_scenario("sim4_all").joint_names)
-    system, bare, bringup = [], [], []
-    for round_ in range(args.rounds):
-        bare_run = bare_limit(args.steps, joints)
-        bare.append(bare_run["steps_per_wall_s"])
-        steps_per_s, plant_cpu, _ = four_processes("sim4_all", args.steps / 1000.0)
-        system.append(steps_per_s)
-        diag = system_run("sim4_all", args.steps / 1000.0, "lockstep")
-        bringup.append(float(diag["steps_per_wall_s"]))
-        print(f"round {round_ + 1}: 4-process system {system[-1]:.0f} steps/s, bare transport "
-              f"{bare[-1]:.0f} steps/s, ratio {system[-1] / bare[-1]:.2f}; plant process CPU "
-              f"per step {plant_cpu:.0f} us (bare {bare_run['process_cpu_us_per_step']:.0f} "
-              f"us); full bring-up "
-              f"(+ collector process) {bringup[-1]:.0f} steps/s, plant latency p50/p99 "
-              f"{diag['latency_us_p50']}/{diag['latency_us_p99']} us; "
-              + "; ".join(f"{k} {v}" for k, v in diag.items() if "compute" in k))
-    s, b = statistics.median(system), statistics.median(bare)
-    print(f"lockstep sim4_all, 4 processes: median {s:.0f} steps/s = {s / 1000:.2f}x real time "
-          f"at 1 ms; bare transport limit {b:.0f} steps/s; ratio {s / b:.2f} "
-          f"(targets: ratio >= 0.8, >= 1.5x real time); bring-up with its collector: "
-          f"median {statistics.median(bringup):.0f} steps/s")
-    rt = system_run(args.realtime_scenario, args.realtime_s, "realtime")
-    print(f"realtime 1 kHz {args.realtime_scenario} {args.realtime_s} s: {rt['steps']} steps, "
-          f"state {rt.get('state')}, deadline misses "
-          f"{rt['deadline_misses']} (rate {rt['deadline_miss_rate']}, target < 0.005), "
-          f"latency p50/p99/max {rt['latency_us_p50']}/{rt['latency_us_p99']}/"
-          f"{rt['latency_us_max']} us")
-    *_, alone = four_processes(args.realtime_scenario, args.realtime_s, "realtime")
-    print(f"realtime 1 kHz {args.realtime_scenario}, the 4 processes alone (no collector): "
-          f"{alone}")
+    lockstep_rounds(args.rounds, args.steps, joints)
+    realtime_rounds(args.realtime_scenario, args.realtime_s,
+                    [float(p) for p in args.realtime_periods.split(",")], joints)
     p50, p99 = law_compute_us()
     print(f"controller step (lookup + law) outside ROS: p50 {p50:.2f} us, p99 {p99:.2f} us "
           f"(target < 20 us)")
