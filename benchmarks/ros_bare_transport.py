@@ -24,6 +24,7 @@ from collections.abc import Callable
 import rclpy
 import rclpy.experimental
 from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from adaptive_joint_ctrl import conversions
@@ -182,8 +183,8 @@ def main() -> None:
             run_plant_realtime(int(sys.argv[2]), float(sys.argv[3]), sys.argv[4:])
         else:
             run_controller(sys.argv[2])
-    except KeyboardInterrupt:
-        pass
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass  # stopped by the benchmark (SIGINT or SIGTERM)
     finally:
         rclpy.try_shutdown()
 

@@ -55,7 +55,7 @@ def closing_figures(line: str) -> dict[str, float]:
                 "process_cpu_us_per_step": r"(\d+) us of process CPU per step",
                 "deadline_miss_rate": r"\(rate ([\d.]+)\)",
                 "latency_us": r"latency p50/p99/max ([\d.]+/[\d.]+/[\d.]+) us"}
-    figures: dict[str, float] = {}
+    figures: dict[str, float] = {"diverged": float(line.startswith("diverged"))}
     for key, pattern in patterns.items():
         found = re.search(pattern, line)
         if found and key == "latency_us":
@@ -86,7 +86,8 @@ def four_processes(name: str, duration: float, mode: str = "lockstep",
             log = Path(out) / "logs" / "plant_sim.log"
             deadline = time.monotonic() + 120
             while time.monotonic() < deadline:
-                found = re.search(r"\(\d+ steps per wall second.*", log.read_text())
+                found = re.search(r"(finished|diverged).*\(\d+ steps per wall second.*",
+                                  log.read_text())
                 if found:
                     return closing_figures(found.group(0))
                 time.sleep(0.2)
@@ -156,7 +157,8 @@ def realtime_row(label: str, figures: dict[str, float]) -> str:
             f"{figures['deadline_miss_rate']:.4f} (target < 0.005), latency p50/p99/max "
             f"{figures['latency_us_p50']:.0f}/{figures['latency_us_p99']:.0f}/"
             f"{figures['latency_us_max']:.0f} us, plant process CPU "
-            f"{figures['process_cpu_us_per_step']:.0f} us per tick")
+            f"{figures['process_cpu_us_per_step']:.0f} us per tick"
+            + ("; the run diverged" if figures.get("diverged") else ""))
 
 
 def realtime_rounds(scenario: str, seconds: float, periods: list[float],

@@ -240,6 +240,10 @@ class PlantSimNode(Node):
         self.destroy_timer(self._ready_timer)
         self.get_logger().info("graph ready: stepping")
         self._publish_state()
+        if self.realtime:
+            # A full period for the first answer, like every later one: the timer has run
+            # since start-up, so its next tick could otherwise come at any moment.
+            self._loop_timer.reset()
 
     def _on_start(self, _request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:
@@ -385,18 +389,18 @@ class PlantSimNode(Node):
         stamp_ns = self.stepper.step_index * self.period_ns
         applied, external, saturated = self.stepper.applied_torque(efforts,
                                                                    self.stepper.time_s)
-        total_external = tuple(e + x for e, x in zip(external, self._external_runtime))
         self._advance_stepper(efforts)
         self._last_applied = list(applied)
-        self.diagnostics.count("steps")
-        if saturated:
-            self.diagnostics.count("saturated", saturated)
         self._efforts = {}
         self._conflicted = set()
         diverged = self._diverged()
         finished = diverged or (self.n_steps and self.stepper.step_index >= self.n_steps)
         if not finished:
             self._publish_state()  # first: it is the loop's critical path
+        self.diagnostics.count("steps")
+        if saturated:
+            self.diagnostics.count("saturated", saturated)
+        total_external = tuple(e + x for e, x in zip(external, self._external_runtime))
         self._applied_pub.publish(self._applied_buffer.fill(stamp_ns, efforts=applied))
         self._disturbance_pub.publish(self._disturbance_buffer.fill(
             stamp_ns, efforts=total_external))

@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import numpy as np
+from numpy.testing import assert_allclose
 from rclpy.node import Node
 
 from adaptive_joint_ctrl import conversions
+from adaptive_joint_ctrl.bringup import RunCollector, result_from_record
 from adaptive_joint_ctrl.conversions import JointState
 from adaptive_joint_ctrl.core.scenario import load_scenario
+from adaptive_joint_ctrl.core.simulation import simulate
 from adaptive_joint_ctrl.qos import telemetry_qos
 from adaptive_joint_ctrl.ros_params import PLANT_NODE
 from adaptive_joint_ctrl.testing import scenario_nodes, spin_until
@@ -45,3 +49,30 @@ def test_realtime_zero_order_hold_and_miss_counting(context, executor):
     for key in ("latency_us_p50", "latency_us_p99", "latency_us_max", "deadline_miss_rate"):
         assert key in values
     assert 0 <= counters["deadline_misses"] <= steps
+
+
+def test_realtime_applies_each_fresh_effort_over_its_own_step(context, executor):
+    """A fresh effort answering the state at t_k is applied over [t_k, t_k+1], as in
+    lockstep: realtime adds no delay of its own, only the misses hold an older effort.
+    With no miss at all (likely at a 5 ms period) the run is the offline one."""
+    scenario = load_scenario("sim1_p3", {"timing.duration_s": 0.5,
+                                         "timing.control_period_s": 0.005})
+    nodes = scenario_nodes(scenario, context, {PLANT_NODE: {
+        "timing_mode": "realtime", "extra_subscribers": 1}})
+    collector = RunCollector(scenario.joint_names, scenario.timing.control_period_ns,
+                             context=context)
+    for node in (*nodes.values(), collector):
+        executor.add_node(node)
+    executor.spin_until_future_complete(collector.done, timeout_sec=60.0)
+    assert collector.done.done(), "the run did not finish in time"
+    plant = nodes[PLANT_NODE]
+    steps, misses = plant.diagnostics.counters["steps"], plant.diagnostics.counters[
+        "deadline_misses"]
+    online = result_from_record(collector.record, scenario)
+    own_step = np.sum(online.applied_effort == online.effort, axis=0)
+    assert steps == scenario.timing.n_steps and misses < steps
+    assert (own_step >= steps - misses).all()
+    if misses == 0:
+        offline = simulate(scenario)
+        assert_allclose(online.theta, offline.theta, rtol=0, atol=1e-9)
+        assert_allclose(online.effort, offline.effort, rtol=1e-9, atol=1e-9)
