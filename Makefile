@@ -31,6 +31,8 @@ reproduce: $(STAMP)
 
 benchmark: $(STAMP)
 	$(PY) benchmarks/core_benchmark.py
+	$(PY) benchmarks/platform_floor.py
+	$(PY) benchmarks/ros_lockstep_benchmark.py
 
 clean:
 	rm -rf $(VENV) build install log $(OUT) *.egg-info
