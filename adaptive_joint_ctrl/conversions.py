@@ -97,6 +97,9 @@ def joint_state_msg(stamp_ns: int, names: Sequence[str], positions: Sequence[flo
     return msg
 
 
+JOINT_STATE_ARRAYS = ("position", "velocity", "effort")
+
+
 class JointStateBuffer:
     """One reusable ``sensor_msgs/JointState`` with fixed names, for a per-step publisher.
 
@@ -114,15 +117,17 @@ class JointStateBuffer:
     """
 
     def __init__(self, names: Sequence[str],
-                 fields: tuple[str, ...] = ("position", "velocity", "effort")) -> None:
-        unknown = set(fields) - {"position", "velocity", "effort"}
+                 fields: tuple[str, ...] = JOINT_STATE_ARRAYS) -> None:
+        unknown = set(fields) - set(JOINT_STATE_ARRAYS)
         if unknown:
             raise ValueError(f"JointState has no array fields {sorted(unknown)}")
         self._msg = JointState()
         self._msg.name = list(names)
         for field in fields:
             setattr(self._msg, field, [0.0] * len(names))
-        self._fields = fields
+        # (argument index in fill, field, the message's own array), written in place.
+        self._targets = tuple((JOINT_STATE_ARRAYS.index(field), field,
+                               getattr(self._msg, field)) for field in fields)
         self._stamp = self._msg.header.stamp
 
     def fill(self, stamp_ns: int, positions: Sequence[float] = (),
@@ -130,12 +135,10 @@ class JointStateBuffer:
         """The message stamped ``stamp_ns`` with the given arrays (rad, rad/s, N m); an
         array of a field the buffer carries must have one value per name."""
         self._stamp.sec, self._stamp.nanosec = divmod(stamp_ns, NS_PER_S)
-        msg = self._msg
-        for field, values in zip(("position", "velocity", "effort"),
-                                 (positions, velocities, efforts)):
-            if field in self._fields:
-                _write_in_place(getattr(msg, field), values, field)
-        return msg
+        given = (positions, velocities, efforts)
+        for index, field, target in self._targets:
+            _write_in_place(target, given[index], field)
+        return self._msg
 
 
 def _write_in_place(target: MutableSequence[float], values: Sequence[float],

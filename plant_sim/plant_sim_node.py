@@ -387,9 +387,9 @@ class PlantSimNode(Node):
 
     def _advance(self, efforts: list[float]) -> None:
         stamp_ns = self.stepper.step_index * self.period_ns
-        applied, external, saturated = self.stepper.applied_torque(efforts,
-                                                                   self.stepper.time_s)
-        self._advance_stepper(efforts)
+        # The run-time torque goes in after the actuator's limit, like the schedule's.
+        extra = self._external_runtime if any(self._external_runtime) else ()
+        applied, external, saturated = self.stepper.advance(efforts, extra)
         self._last_applied = list(applied)
         self._efforts = {}
         self._conflicted = set()
@@ -408,20 +408,6 @@ class PlantSimNode(Node):
             self._finish(f"diverged at {self.stepper.time_s} s", diverged=True)
         elif finished:
             self._finish(f"finished {self.n_steps} steps")
-
-    def _advance_stepper(self, efforts: list[float]) -> None:
-        if any(self._external_runtime):
-            # The run-time torque adds to the schedule's; it goes in as a constant
-            # offset of the actuator command, after the actuator's limit.
-            limited = self.stepper.applied_torque(efforts, self.stepper.time_s)[0]
-            saved = self.stepper.effort_limits
-            self.stepper.effort_limits = tuple(None for _ in saved)
-            try:
-                self.stepper.advance([u + x for u, x in zip(limited, self._external_runtime)])
-            finally:
-                self.stepper.effort_limits = saved
-        else:
-            self.stepper.advance(efforts)
 
     def _diverged(self) -> bool:
         return not all(abs(v) < DIVERGENCE_SPEED_RAD_S for v in self.stepper.velocities())
@@ -456,8 +442,7 @@ class PlantSimNode(Node):
                                      "run_wall_s": f"{wall:.3f}",
                                      "steps_per_wall_s": f"{self.stepper.step_index / wall:.1f}",
                                      "process_cpu_us_per_step": f"{cpu_us:.0f}"})
-        self._report_latency()
-        self.diagnostics.publish()
+        self.diagnostics.publish()  # refreshes the latency figures first
         timing = ""
         if self.realtime:
             values = self.diagnostics.status_fields()[2]

@@ -92,3 +92,24 @@ def test_plant_stepper_fused_path_equals_generic_path_bit_for_bit():
     assert counting.built == 4
     paths["fused"].reset()
     assert paths["fused"].state == (-np.pi / 2, 0.0, 0.0, 0.0)
+
+
+def test_extra_torque_goes_in_after_the_limit():
+    """``advance(efforts, extra)`` holds clamp(efforts) + extra + the schedule's torque:
+    the same state as an unlimited plant fed the clamped efforts plus the extra torque."""
+    schedule = DisturbanceSchedule(("shoulder", "elbow"), (), PlantConditions(0.0, 1.0))
+    start = (-np.pi / 2, 0.0, 0.0, 0.0)
+    limited = PlantStepper(Puma560TwoLink(), schedule, (20.0, 5.0), 1e-3, 4, start)
+    unlimited = PlantStepper(Puma560TwoLink(), schedule, (None, None), 1e-3, 4, start)
+    without = PlantStepper(Puma560TwoLink(), schedule, (20.0, 5.0), 1e-3, 4, start)
+    extra = (3.0, -2.0)
+    for k in range(50):
+        efforts = (100.0 * np.sin(0.1 * k), 1.0 + k)
+        applied, external, saturated = limited.advance(efforts, extra)
+        without.advance(efforts)
+        clamped = (max(-20.0, min(20.0, efforts[0])), max(-5.0, min(5.0, efforts[1])))
+        assert applied == clamped and external == (0.0, 0.0)
+        assert saturated == sum(a != e for a, e in zip(clamped, efforts))
+        unlimited.advance([c + x for c, x in zip(clamped, extra)])
+        assert limited.state == unlimited.state, k
+    assert limited.state != without.state  # the extra torque did act

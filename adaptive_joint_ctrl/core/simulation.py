@@ -72,26 +72,33 @@ class PlantStepper:
         actuator = tuple(u for u, _ in limited)
         return actuator, external, sum(1 for _, sat in limited if sat)
 
-    def advance(self, efforts: Sequence[float]) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    def advance(self, efforts: Sequence[float], extra_torque: Sequence[float] = ()
+                ) -> tuple[tuple[float, ...], tuple[float, ...], int]:
         """Integrate one period from the current step with ``efforts`` held.
 
-        The held input is the limited actuator torque plus the external torque; the
-        conditions (payload, gravity scale) are those of the schedule at the period's start.
+        The held input is the limited actuator torque, plus ``extra_torque`` if given,
+        plus the schedule's external torque; the conditions (payload, gravity scale) are
+        those of the schedule at the period's start.
 
         Parameters
         ----------
         efforts : sequence of float, shape (n,)
             Commanded joint torques, N m, before the plant's effort limits.
+        extra_torque : sequence of float, shape (n,) or empty
+            A further torque after the limits, N m (the ROS plant's run-time external
+            torque); empty for none.
 
         Returns
         -------
         actuator : tuple of float, shape (n,)
-            Actuator torque applied after the limits, N m.
+            Actuator torque applied after the limits, N m (without ``extra_torque``).
         external : tuple of float, shape (n,)
-            External disturbance torque, N m.
+            The schedule's external disturbance torque, N m.
+        saturated : int
+            Number of joints clamped by the limits.
         """
         t = self.time_s
-        actuator, external, _ = self.applied_torque(efforts, t)
+        actuator, external, saturated = self.applied_torque(efforts, t)
         conditions = self.schedule.conditions_at(t)
         cache = self._dynamics_cache
         if cache is None or cache[0] != conditions:
@@ -101,7 +108,10 @@ class PlantStepper:
             else:
                 cache = (conditions, None, arm_derivative(self.model, conditions))
             self._dynamics_cache = cache
-        total = tuple(a + d for a, d in zip(actuator, external))
+        if extra_torque:
+            total = tuple(a + x + d for a, x, d in zip(actuator, extra_torque, external))
+        else:
+            total = tuple(a + d for a, d in zip(actuator, external))
         step = cache[1]
         if step is not None:
             self.state = step(self.state, total, self.period_s, self.substeps)
@@ -109,7 +119,7 @@ class PlantStepper:
             self.state = integrate_held(cache[2], t, self.state, total, self.period_s,
                                         self.substeps)
         self.step_index += 1
-        return actuator, external
+        return actuator, external, saturated
 
 
 @dataclass
@@ -174,7 +184,7 @@ class ClosedLoop:
         refs = [ref.sample(t) for ref in self.scenario.references]
         outputs = self.controller.compute(t, plant.positions(), plant.velocities(), refs,
                                           plant.period_s)
-        applied, external = plant.advance([o.effort for o in outputs])
+        applied, external, _ = plant.advance([o.effort for o in outputs])
         return t, refs, outputs, applied, external
 
 
