@@ -71,13 +71,18 @@ class RunRecord:
             self.controller.setdefault(joint, {})
 
     def complete(self, period_ns: int) -> bool:
-        """The plant reported the end and every step's messages are here."""
+        """The plant reported the end and every step's messages are here: the plant's
+        own, and a controller state for every joint and step but those the plant
+        bridged with its safe action (counted in its ``safe_actions``)."""
         if self.plant_state not in ("finished", "diverged"):
             return False
         stamps = [k * period_ns for k in range(self.plant_final_step)]
-        return all(s in self.states and s in self.applied and s in self.disturbance
-                   for s in stamps) and all(
-            s in self.controller[j] for j in self.joint_names for s in stamps)
+        if not all(s in self.states and s in self.applied and s in self.disturbance
+                   for s in stamps):
+            return False
+        unanswered = sum(s not in self.controller[j] for j in self.joint_names
+                         for s in stamps)
+        return unanswered <= int(self.plant_diagnostics.get("safe_actions", "0"))
 
 
 def result_from_record(record: RunRecord, scenario: Scenario) -> SimulationResult:
@@ -262,6 +267,24 @@ def stop_children(children: Sequence[Child]) -> dict[str, int | None]:
     return {child.name: child.process.poll() for child in children}
 
 
+def call_trigger(executor, client, attempts: int = 5, attempt_timeout_s: float = 2.0
+                 ) -> Trigger.Response | None:
+    """Call a ``std_srvs/Trigger`` service whose effect is idempotent; ``None`` if no
+    attempt was answered.
+
+    A server can send its response before it has matched the client's response reader
+    (each side of discovery completes on its own), and that response is lost, so one
+    unanswered call is retried rather than waited on.
+    """
+    for _ in range(attempts):
+        future = client.call_async(Trigger.Request())
+        executor.spin_until_future_complete(future, timeout_sec=attempt_timeout_s)
+        if future.done():
+            return future.result()
+        client.remove_pending_request(future)
+    return None
+
+
 def node_command(exe: str, node_name: str, params_file: Path,
                  extra: Sequence[str] = ()) -> list[str]:
     return [exe, "--ros-args", "-r", f"__node:={node_name}", "--params-file",
@@ -279,8 +302,9 @@ def system_commands(scenario: Scenario, params_file: Path, timing_mode: str,
                                               REFERENCE_NODE, params_file))]
     for joint in scenario.joint_names:
         name = controller_node_name(joint)
-        commands.append((name, node_command(executable("joint_controller"), name,
-                                            params_file)))
+        commands.append((name, node_command(
+            executable("joint_controller"), name, params_file,
+            ["-p", f"extra_subscribers:={extra_subscribers}"])))
     commands.append((PLANT_NODE, node_command(
         executable("plant_sim"), PLANT_NODE, params_file,
         ["-p", f"timing_mode:={timing_mode}", "-p", "autostart:=false",
@@ -352,10 +376,8 @@ class BringUp:
             self._start_recorder(executor, collector, bag_exe)
         self._spin_until(executor, collector.start_client.service_is_ready, 30.0,
                          "the plant's ~/start service")
-        future = collector.start_client.call_async(Trigger.Request())
-        executor.spin_until_future_complete(future, timeout_sec=10.0)
-        if not future.done():
-            raise RuntimeError("the plant did not answer ~/start")
+        if call_trigger(executor, collector.start_client, attempts=5) is None:
+            raise RuntimeError("the plant did not answer ~/start (5 calls)")
         self._spin_until(executor, collector.done.done, self.timeout_s, "the end of the run")
 
     def _start_recorder(self, executor, collector: RunCollector, bag_exe: str) -> None:

@@ -140,6 +140,11 @@ class JointStateBuffer:
             _write_in_place(target, given[index], field)
         return self._msg
 
+    @property
+    def message(self) -> JointState:
+        """The message as last filled, to publish again unchanged (a repeated answer)."""
+        return self._msg
+
 
 def _write_in_place(target: MutableSequence[float], values: Sequence[float],
                     field: str) -> None:

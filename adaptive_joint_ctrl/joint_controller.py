@@ -44,6 +44,9 @@ def node_params() -> tuple[RosParam, ...]:
         RosParam("controller_type", "thesis_adaptive", "law type, a key of law_types()",
                  choices=tuple(sorted(law_types())), read_only=True),
         RosParam("control_period", 0.001, "dt the law integrates over, s", 1e-6, 10.0),
+        RosParam("extra_subscribers", 0, "readers (recorder, collector) of "
+                 "/<joint>/controller_state, and of /<joint>/effort besides the plant, that "
+                 "must have matched before the first answer", 0, 100, read_only=True),
     )
 
 
@@ -58,6 +61,7 @@ class JointControllerNode(Node):
             raise ValueError("parameter 'joint' is required (the joint this node controls)")
         self.controller_type = own["controller_type"]
         self._dt = own["control_period"]
+        self._extra_subscribers = own["extra_subscribers"]
         self._law_params = {p.name: p for p in law_params(self.controller_type)}
         self._law_params["inertia_estimate.coupled_joint"] = RosParam(
             "inertia_estimate.coupled_joint", "", "coupled joint (fixed at start-up)",
@@ -69,10 +73,15 @@ class JointControllerNode(Node):
         self._last_stamp_ns: int | None = None
         self._previous_stamp_ns: int | None = None
         self._pending: conversions.JointSampleMsg | None = None
+        # A sample that came before every reader of the answers matched (they would lose
+        # the answer), and the timer that answers it once they have.
+        self._held_for_readers: conversions.JointSampleMsg | None = None
+        self._readers_timer = self.create_timer(0.01, self._check_readers)
         self._coupled_positions: dict[int, float] = {}
         self._compute_ns = LogHistogram()
         self.diagnostics = NodeDiagnostics(self, BAD_KEYS, ("steps", "saturated",
-                                                            "references", "resets"),
+                                                            "references", "resets",
+                                                            "repeated_answers"),
                                            refresh=self._report_timing)
         self._effort_pub = None
         self._effort_buffer = conversions.EffortBuffer(self.joint)
@@ -196,12 +205,45 @@ class JointControllerNode(Node):
         except BadInput as error:
             self.diagnostics.bad_input(error.kind, f"joint_state rejected: {error}")
             return
+        if sample.stamp_ns == self._last_stamp_ns:
+            self._repeat_answer()
+            return
         if self._last_stamp_ns is not None and sample.stamp_ns <= self._last_stamp_ns:
             self.diagnostics.bad_input(
                 conversions.STALE_STAMP, f"joint_state stamp {sample.stamp_ns} ns is not "
                 f"after the last answered {self._last_stamp_ns} ns; ignored")
             return
         self._step(sample)
+
+    def _repeat_answer(self) -> None:
+        """The plant republished the state just answered (it did not get the answer):
+        the same effort again, without a second step of the law."""
+        self._effort_pub.publish(self._effort_buffer.message)
+        self._state_pub.publish(self._state_buffer.message)
+        self.diagnostics.count("repeated_answers")
+
+    def _readers_missing(self) -> list[str]:
+        """Readers of this node's answers not matched yet (the effort publisher exists)."""
+        extra = self._extra_subscribers
+        return [f"{wanted} readers of {pub.topic_name}" for pub, wanted in (
+            (self._effort_pub, 1 + extra), (self._state_pub, extra))
+            if pub.get_subscription_count() < wanted]
+
+    def _check_readers(self) -> None:
+        if self._effort_pub is None:
+            return
+        missing = self._readers_missing()
+        if missing:
+            if self._held_for_readers is not None:
+                self.diagnostics.warn_limited("readers", f"holding the answer to the state at "
+                                              f"{self._held_for_readers.stamp_ns} ns: waiting "
+                                              f"for {missing}")
+            return
+        self.destroy_timer(self._readers_timer)
+        self._readers_timer = None
+        held, self._held_for_readers = self._held_for_readers, None
+        if held is not None:
+            self._step(held)
 
     # --- the step --------------------------------------------------------------------
 
@@ -223,6 +265,9 @@ class JointControllerNode(Node):
         if ref is None or self._effort_pub is None:
             self.diagnostics.bad_input(
                 MISSING_REFERENCE, f"no reference at {sample.stamp_ns} ns; no effort sent")
+            return
+        if self._readers_timer is not None:
+            self._held_for_readers = sample
             return
         inertia = self._inertia(sample.stamp_ns)
         if inertia is None:

@@ -8,9 +8,12 @@
 
 from __future__ import annotations
 
+import faulthandler
 import math
 import os
+import signal
 import sys
+import threading
 import time
 from collections.abc import Callable, Mapping
 
@@ -20,6 +23,8 @@ from adaptive_joint_ctrl import conversions
 from adaptive_joint_ctrl.qos import default_qos
 
 DIAGNOSTICS_TOPIC = "/diagnostics"
+TEAR_DOWN_LIMIT_S = 5.0
+TEAR_DOWN_ABANDONED = "tear-down abandoned"
 
 
 class RateLimiter:
@@ -234,16 +239,24 @@ def spin_node(build: Callable[[], Node], args: list[str] | None = None) -> int:
     A node that refuses its configuration at start-up (``ValueError``) logs why and the
     process exits with status 2; SIGINT and SIGTERM end the spin cleanly (status 0).
     It ends the process itself once the executor existed (see the comment there), so
-    call it only as a process's entry point.
+    call it only as a process's entry point. A tear-down that hangs is abandoned after
+    ``TEAR_DOWN_LIMIT_S`` with every thread's stack on stderr (``_bound_tear_down``);
+    SIGUSR1 prints them at any time.
     """
     import rclpy
     import rclpy.experimental
     from rclpy.executors import ExternalShutdownException
 
     rclpy.init(args=args)
+    # `kill -USR1 <pid>` prints every thread's stack: what a hung node is doing.
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     node = None
     executor = None
     status = 0
+    stopping, torn_down = threading.Event(), threading.Event()
+    threading.Thread(target=_bound_tear_down,
+                     args=(stopping, torn_down, TEAR_DOWN_LIMIT_S, lambda: status),
+                     name="tear_down_watchdog", daemon=True).start()
     try:
         node = build()
         executor = rclpy.experimental.EventsExecutor()
@@ -265,7 +278,9 @@ def spin_node(build: Callable[[], Node], args: list[str] | None = None) -> int:
         rclpy.logging.get_logger("startup").fatal(f"refused configuration: {error}")
         status = 2
     finally:
+        stopping.set()
         _tear_down(executor, node)
+        torn_down.set()
     if executor is not None:
         # A signal that lands while the node is being added leaves callbacks registered,
         # and destroying the EventsExecutor then aborts the process. Everything is shut
@@ -274,6 +289,25 @@ def spin_node(build: Callable[[], Node], args: list[str] | None = None) -> int:
         sys.stderr.flush()
         os._exit(status)
     return status
+
+
+def _bound_tear_down(stopping: threading.Event, torn_down: threading.Event,
+                     limit_s: float, status: Callable[[], int]) -> None:
+    """Once the spin has ended (``stopping``), give the tear-down ``limit_s``; past
+    that, print every thread's stack and end the process with ``status()``.
+
+    A node whose tear-down hung ignored every later signal (rclpy's handlers stay
+    installed) and was killed with nothing on record; this way it stops on time and
+    says where it hung.
+    """
+    stopping.wait()
+    if torn_down.wait(limit_s):
+        return
+    sys.stderr.write(f"[ERROR] {TEAR_DOWN_ABANDONED}: not done {limit_s} s after the spin "
+                     "ended; exiting without it. Threads:\n")
+    faulthandler.dump_traceback(all_threads=True)
+    sys.stderr.flush()
+    os._exit(status())
 
 
 def _tear_down(executor: object, node: Node | None) -> None:

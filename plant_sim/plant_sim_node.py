@@ -44,7 +44,7 @@ PUBLISHER_CONFLICT = "effort_publisher_conflict"
 BAD_KEYS = (conversions.NON_FINITE, conversions.WRONG_JOINT, conversions.BAD_ARRAYS,
             conversions.STALE_STAMP, DUPLICATE_EFFORT, PUBLISHER_CONFLICT)
 OTHER_KEYS = ("steps", "effort_timeouts", "safe_actions", "deadline_misses", "late_efforts",
-              "saturated", "resets", "external_torques")
+              "saturated", "resets", "external_torques", "state_resends", "repeated_efforts")
 SAFE_ACTIONS = ("hold", "zero", "damping")
 MODELS = ("puma560_2link",)
 
@@ -73,6 +73,9 @@ def base_params() -> tuple[RosParam, ...]:
                  "disturbance entries", read_only=True),
         RosParam("effort_timeout", 1.0, "wall time to wait for a joint's effort before the "
                  "safe action, s", 1e-3, 3600.0),
+        RosParam("state_resend_period", 0.25, "lockstep: while a joint's effort for the "
+                 "current step is missing, republish the joint states this often (a sample "
+                 "sent while discovery completes is lost), s", 1e-3, 3600.0),
         RosParam("safe_action", "hold", "torque of a joint whose controller is missing: "
                  "hold the last, zero, or damping", choices=SAFE_ACTIONS),
         RosParam("damping_gain", 10.0, "damping safe action -gain * qdot, N m s/rad",
@@ -202,6 +205,11 @@ class PlantSimNode(Node):
         self._conflicted: set[str] = set()
         self._awaiting_ns: int | None = None
         self._published_at = 0.0
+        self._sent_at = 0.0
+        # The step whose joint states were republished, and the efforts taken for it:
+        # the same effort again for that step is a controller's repeated answer.
+        self._resent_ns: int | None = None
+        self._resent_efforts: dict[str, float] = {}
         self._last_applied = [0.0] * n
         self._latest_effort = [0.0] * n
         self._latest_effort_at: list[int | None] = [None] * n
@@ -272,6 +280,9 @@ class PlantSimNode(Node):
             self._wrong_stamp(joint, stamp_ns, effort)
             return
         if joint in self._efforts:
+            if stamp_ns == self._resent_ns and effort == self._efforts[joint]:
+                self.diagnostics.count("repeated_efforts")
+                return
             self._conflicted.add(joint)
             self.diagnostics.bad_input(DUPLICATE_EFFORT, f"two efforts for {joint} at "
                                        f"{stamp_ns} ns: {joint} gets the safe action")
@@ -295,7 +306,9 @@ class PlantSimNode(Node):
                 self._latest_effort_at[j] = self.stepper.step_index
                 self.diagnostics.count("late_efforts")
                 return
-        if stamp_ns == previous and not self.realtime:
+        if stamp_ns == self._resent_ns and self._resent_efforts.get(joint) == effort:
+            self.diagnostics.count("repeated_efforts")
+        elif stamp_ns == previous and not self.realtime:
             self.diagnostics.bad_input(DUPLICATE_EFFORT, f"a second effort for {joint} at "
                                        f"{stamp_ns} ns, after the step; ignored")
         else:
@@ -358,7 +371,10 @@ class PlantSimNode(Node):
     def _check_timeout(self) -> None:
         if not self.started or self.finished or self._awaiting_ns is None:
             return
-        if time.monotonic() - self._published_at < self.get_parameter("effort_timeout").value:
+        now = time.monotonic()
+        if now - self._published_at < self.get_parameter("effort_timeout").value:
+            if now - self._sent_at >= self.get_parameter("state_resend_period").value:
+                self._resend_states(now)
             return
         missing = [j for j in self.joint_names if j not in self._efforts]
         self.diagnostics.count("effort_timeouts")
@@ -366,6 +382,23 @@ class PlantSimNode(Node):
                                       f"effort_timeout at {self._awaiting_ns} ns: applying "
                                       f"{self.get_parameter('safe_action').value}")
         self._advance(self._lockstep_efforts())
+
+    def _resend_states(self, now: float) -> None:
+        """Republish the awaited step's joint states. Discovery matches each side of a
+        topic on its own, so a controller can miss the first sample although the plant
+        saw its reader; a controller that did answer repeats its answer."""
+        missing = [j for j in self.joint_names if j not in self._efforts]
+        if not missing:
+            return
+        # All joints: a coupled controller also needs the other joints' samples.
+        for buffer, pub in zip(self._joint_buffers, self._joint_pubs):
+            pub.publish(buffer.message)
+        self._sent_at = now
+        self._resent_ns = self._awaiting_ns
+        self.diagnostics.count("state_resends")
+        self.diagnostics.warn_limited("resend", f"no effort from {missing} "
+                                      f"{now - self._published_at:.3f} s after the state at "
+                                      f"{self._awaiting_ns} ns: republishing the joint states")
 
     def _on_tick(self) -> None:
         if not self.started or self.finished:
@@ -391,6 +424,8 @@ class PlantSimNode(Node):
         extra = self._external_runtime if any(self._external_runtime) else ()
         applied, external, saturated = self.stepper.advance(efforts, extra)
         self._last_applied = list(applied)
+        if stamp_ns == self._resent_ns:
+            self._resent_efforts = self._efforts
         self._efforts = {}
         self._conflicted = set()
         diverged = self._diverged()
@@ -421,7 +456,7 @@ class PlantSimNode(Node):
                 Duration(seconds=self.get_parameter("ack_timeout").value))
         q, qd = self.stepper.positions(), self.stepper.velocities()
         self._awaiting_ns = stamp_ns
-        self._published_at = time.monotonic()
+        self._published_at = self._sent_at = time.monotonic()
         # The controllers' inputs first: they are the loop's critical path.
         for j, (buffer, pub) in enumerate(zip(self._joint_buffers, self._joint_pubs)):
             pub.publish(buffer.fill(stamp_ns, (q[j],), (qd[j],), (self._last_applied[j],)))

@@ -136,6 +136,51 @@ def test_read_only_joint_cannot_change(controller_setup):
     assert not controller.set_parameters([Parameter("joint", value="elbow")])[0].successful
 
 
+def test_a_repeated_state_gets_the_same_answer_without_a_second_step(controller_setup,
+                                                                     executor):
+    controller, harness, _ = controller_setup
+    drive(executor, harness, range(3), [-1.01, -1.0, -0.99])
+    drive(executor, harness, [2], [-0.99])  # the plant republished the state at k = 2
+    assert harness.efforts[3] == harness.efforts[2]
+    assert controller.diagnostics.counters["repeated_answers"] == 1
+    assert controller.diagnostics.counters["steps"] == 3
+    assert controller.diagnostics.counters["stale_stamp"] == 0
+    drive(executor, harness, [3], [-0.98])  # and the law goes on from k = 2
+    law = AdaptiveJointLaw(controller_setup[2])
+    for k, q in enumerate([-1.01, -1.0, -0.99, -0.98]):
+        ref = REF.sample(k * PERIOD_NS / 1e9)
+        expected = law.update(ref.position - q, ref.velocity, ref.acceleration, 0.001)
+    assert_allclose(harness.efforts[4][1], expected.effort, rtol=1e-12, atol=1e-12)
+
+
+def test_the_first_answer_waits_for_every_reader(context, executor):
+    # With a reader of the controller state expected, an answer sent before that reader
+    # matched would be lost to it: the controller holds the sample until it has.
+    scenario = load_scenario("sim1_p1")
+    values = {**controller_params(scenario, JOINT), "extra_subscribers": 1}
+    controller = JointControllerNode("shoulder_controller", context=context,
+                                     parameter_overrides=overrides(values))
+    harness = ControllerHarness(context)
+    for node in (controller, harness):
+        executor.add_node(node)
+    harness.publish_reference()
+    assert spin_until(executor, lambda: harness.state_pub.get_subscription_count() > 0
+                      and harness.count_publishers(f"/{JOINT}/effort") > 0, 20.0)
+    harness.state(0, -1.0)
+    assert spin_until(executor, lambda: controller._held_for_readers is not None, 10.0)
+    assert harness.efforts == []
+    recorder = Node("recorder", context=context)
+    recorded = []
+    recorder.create_subscription(JointState, f"/{JOINT}/controller_state",
+                                 lambda m: recorded.append(m.header.stamp.nanosec),
+                                 telemetry_qos())
+    recorder.create_subscription(JointState, f"/{JOINT}/effort", lambda _m: None,
+                                 telemetry_qos())
+    executor.add_node(recorder)
+    assert spin_until(executor, lambda: harness.efforts and recorded, 20.0)
+    assert [k for k, _ in harness.efforts] == [0] and recorded == [0]
+
+
 def test_reset_zeroes_the_adaptation(controller_setup, executor, context):
     controller, harness, _ = controller_setup
     drive(executor, harness, range(4), [-1.01, -1.0, -0.99, -0.98])
@@ -365,3 +410,43 @@ def test_bad_external_torque_is_counted(context, executor):
     assert plant.diagnostics.counters["wrong_joint"] == 1
     assert plant.diagnostics.counters["non_finite"] == 1
     assert plant._external_runtime == [0.0, 2.5]
+
+
+class SkippingControllers(Node):
+    """Stands in for the controllers: answers every joint state with a fixed effort per
+    step, but lets the first state of ``skipped`` go by, as if it had been lost."""
+
+    def __init__(self, context, joints, skipped: str) -> None:
+        super().__init__("skipping_controllers", context=context)
+        self.skipped = [skipped]
+        self.pubs = {j: self.create_publisher(JointState, f"/{j}/effort", telemetry_qos())
+                     for j in joints}
+        for j in joints:
+            self.create_subscription(JointState, f"/{j}/joint_state",
+                                     lambda m, j=j: self._on_state(j, m), control_input_qos())
+
+    def _on_state(self, joint, msg) -> None:
+        if joint in self.skipped:
+            self.skipped.remove(joint)
+            return
+        stamp = conversions.time_to_ns(msg.header.stamp)
+        self.pubs[joint].publish(conversions.effort_msg(stamp, joint, 1e-9 * stamp))
+
+
+def test_plant_republishes_a_state_nobody_answered(context, executor):
+    plant = PlantSimNode("plant_sim", context=context, parameter_overrides=overrides({
+        "initial_positions": [0.0, 0.0], "state_resend_period": 0.05,
+        "effort_timeout": 60.0, "extra_subscribers": 1}))
+    stand_in = SkippingControllers(context, plant.joint_names, "shoulder")
+    harness = PlantHarness(context, plant.joint_names, rogue=False)
+    for node in (plant, stand_in, harness):
+        executor.add_node(node)
+    assert spin_until(executor, lambda: len(harness.applied) >= 20, 30.0)
+    counters = plant.diagnostics.counters
+    assert counters["state_resends"] == 1
+    # The elbow got its state twice and answered twice alike: not a conflict.
+    assert counters["repeated_efforts"] == 1
+    assert counters["duplicate_effort"] == 0 and counters["safe_actions"] == 0
+    assert counters["effort_timeouts"] == 0
+    assert harness.applied[0] == {"shoulder": 0.0, "elbow": 0.0}
+    assert harness.applied[PERIOD_NS] == {"shoulder": 1e-3, "elbow": 1e-3}

@@ -15,6 +15,7 @@ from numpy.testing import assert_allclose
 from adaptive_joint_ctrl.bringup import BringUp, executable
 from adaptive_joint_ctrl.core.scenario import load_scenario
 from adaptive_joint_ctrl.core.simulation import simulate
+from adaptive_joint_ctrl.node_diagnostics import TEAR_DOWN_ABANDONED, TEAR_DOWN_LIMIT_S
 from adaptive_joint_ctrl.testing import reaped
 
 BIN = Path(sys.executable).parent
@@ -71,6 +72,36 @@ def test_clean_shutdown_on_signal(exe, sig, domain_id):
         output, _ = proc.communicate(timeout=20)
     assert proc.returncode == 0, output
     assert "Traceback" not in output
+    assert TEAR_DOWN_ABANDONED not in output
+
+
+HANGING_NODE = """
+import threading
+from rclpy.node import Node
+from adaptive_joint_ctrl.node_diagnostics import spin_node
+
+class HangsInDestroy(Node):
+    def __init__(self):
+        super().__init__("hangs_in_destroy")
+        self.get_logger().info("built")
+
+    def destroy_node(self):
+        threading.Event().wait()
+
+spin_node(HangsInDestroy)
+"""
+
+
+def test_a_hung_tear_down_is_abandoned_with_the_stacks(domain_id):
+    proc = subprocess.Popen([sys.executable, "-c", HANGING_NODE], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    with reaped(proc):
+        assert "built" in proc.stdout.readline()
+        proc.send_signal(signal.SIGINT)
+        output, _ = proc.communicate(timeout=TEAR_DOWN_LIMIT_S + 20)
+    assert proc.returncode == 0, output
+    assert TEAR_DOWN_ABANDONED in output
+    assert "in destroy_node" in output  # the hung thread's stack
 
 
 def test_refused_configuration_fails_loudly(domain_id):
@@ -85,10 +116,14 @@ def test_bringup_records_one_joint_states_per_step(domain_id, tmp_path):
     from rosbags.rosbag2 import Reader
 
     scenario = load_scenario("sim1_p1", {"timing.duration_s": 0.3})
-    BringUp(scenario, tmp_path, record_bag=True, timeout_s=240.0, log=print).run()
+    bringup = BringUp(scenario, tmp_path, record_bag=True, timeout_s=240.0, log=print)
+    bringup.run()
     with Reader(tmp_path / "bag") as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
     n = scenario.timing.n_steps
-    for topic in ("/joint_states", "/shoulder/effort", "/elbow/controller_state",
-                  "/applied_effort"):
+    for topic in ("/joint_states", "/applied_effort"):
         assert counts[topic] == n, (topic, counts)
+    # A controller repeats its answer to each republished state (docs/ros_interface.md).
+    resends = int(bringup.record.plant_diagnostics["state_resends"])
+    for topic in ("/shoulder/effort", "/elbow/controller_state"):
+        assert n <= counts[topic] <= n + resends, (topic, counts, resends)

@@ -1,0 +1,81 @@
+"""Parts of the bring-up on their own: when a run's record is complete, and the
+retried ``~/start`` call."""
+
+from __future__ import annotations
+
+from rclpy.node import Node
+from std_srvs.srv import Trigger
+
+from adaptive_joint_ctrl import conversions
+from adaptive_joint_ctrl.bringup import RunRecord, call_trigger
+
+PERIOD_NS = 1_000_000
+JOINTS = ("shoulder", "elbow")
+
+
+def finished_record(n_steps: int, safe_actions: int) -> RunRecord:
+    record = RunRecord(JOINTS)
+    for k in range(n_steps):
+        stamp = k * PERIOD_NS
+        record.states[stamp] = conversions.ArmStateMsg(stamp, (0.0,) * 2, (0.0,) * 2,
+                                                       (0.0,) * 2)
+        record.applied[stamp] = record.disturbance[stamp] = dict.fromkeys(JOINTS, 0.0)
+        for joint in JOINTS:
+            record.controller[joint][stamp] = {}
+    record.plant_state = "finished"
+    record.plant_final_step = n_steps
+    record.plant_diagnostics = {"safe_actions": str(safe_actions)}
+    return record
+
+
+def test_a_record_is_complete_with_every_step():
+    assert finished_record(5, 0).complete(PERIOD_NS)
+
+
+def test_a_step_the_plant_bridged_needs_no_controller_state():
+    record = finished_record(5, safe_actions=1)
+    del record.controller["elbow"][0]  # the plant applied its safe action at k = 0
+    assert record.complete(PERIOD_NS)
+    record.plant_diagnostics["safe_actions"] = "0"
+    assert not record.complete(PERIOD_NS)
+
+
+def test_a_missing_plant_message_keeps_the_record_open():
+    record = finished_record(5, safe_actions=3)
+    del record.applied[2 * PERIOD_NS]
+    assert not record.complete(PERIOD_NS)
+    record = finished_record(5, 0)
+    record.plant_state = ""
+    assert not record.complete(PERIOD_NS)
+
+
+def test_an_unanswered_call_is_retried(context, executor):
+    # The first request goes out before any server exists, so it is never answered;
+    # the server comes up during that attempt and answers a later one.
+    client_node = Node("caller", context=context)
+    server_node = Node("server", context=context)
+    calls = []
+
+    def on_start(_request, response):
+        calls.append(1)
+        response.success = True
+        return response
+
+    def bring_up_server():
+        timer.cancel()
+        server_node.create_service(Trigger, "/plant_sim/start", on_start)
+
+    for node in (client_node, server_node):
+        executor.add_node(node)
+    client = client_node.create_client(Trigger, "/plant_sim/start")
+    timer = server_node.create_timer(0.2, bring_up_server)
+    response = call_trigger(executor, client, attempts=20, attempt_timeout_s=0.5)
+    assert response is not None and response.success
+    assert calls
+
+
+def test_a_call_nobody_answers_gives_none(context, executor):
+    client_node = Node("caller", context=context)
+    executor.add_node(client_node)
+    client = client_node.create_client(Trigger, "/nobody/start")
+    assert call_trigger(executor, client, attempts=2, attempt_timeout_s=0.1) is None
