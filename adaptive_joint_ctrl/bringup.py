@@ -248,22 +248,24 @@ def start_child(name: str, command: list[str], log_dir: Path) -> Child:
 
 
 def stop_children(children: Sequence[Child]) -> dict[str, int | None]:
-    """SIGINT, then SIGTERM after ``STOP_WAIT_S``, then SIGKILL; return exit codes."""
-    for child in children:
-        if child.process.poll() is None:
-            child.process.send_signal(signal.SIGINT)
-    for sig, wait in ((signal.SIGTERM, STOP_WAIT_S), (signal.SIGKILL, KILL_WAIT_S)):
-        deadline = time.monotonic() + wait
-        for child in children:
+    """Stop the children one at a time, the last started first: SIGINT, then SIGTERM
+    after ``STOP_WAIT_S``, then SIGKILL after ``KILL_WAIT_S``; return the exit codes.
+
+    One at a time because Fast DDS 2.14 can deadlock destroying a participant while it
+    is still processing the departure of another one (gdb: ``destroy_participant``
+    waiting in ``set_listener`` while a receive thread in ``onWriterDiscovery`` waits
+    for a lock); stopping every process at once made that race likely.
+    """
+    for child in reversed(children):
+        for sig, wait in ((signal.SIGINT, STOP_WAIT_S), (signal.SIGTERM, KILL_WAIT_S),
+                          (signal.SIGKILL, KILL_WAIT_S)):
+            if child.process.poll() is not None:
+                break
+            child.process.send_signal(sig)
             try:
-                child.process.wait(timeout=max(0.0, deadline - time.monotonic()))
+                child.process.wait(timeout=wait)
             except subprocess.TimeoutExpired:
-                child.process.send_signal(sig)
-    for child in children:
-        try:
-            child.process.wait(timeout=KILL_WAIT_S)
-        except subprocess.TimeoutExpired:
-            pass
+                pass
     return {child.name: child.process.poll() for child in children}
 
 

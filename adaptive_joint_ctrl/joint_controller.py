@@ -78,7 +78,10 @@ class JointControllerNode(Node):
         self._held_for_readers: conversions.JointSampleMsg | None = None
         self._readers_timer = self.create_timer(0.01, self._check_readers)
         self._coupled_positions: dict[int, float] = {}
+        # Wall time of the step, and this thread's CPU time in it: their p99s differ by
+        # the preemptions of a loaded machine (docs/performance.md).
         self._compute_ns = LogHistogram()
+        self._compute_cpu_ns = LogHistogram()
         self.diagnostics = NodeDiagnostics(self, BAD_KEYS, ("steps", "saturated",
                                                             "references", "resets",
                                                             "repeated_answers"),
@@ -261,6 +264,7 @@ class JointControllerNode(Node):
 
     def _step(self, sample: conversions.JointSampleMsg) -> None:
         started = time.perf_counter_ns()
+        cpu_started = time.thread_time_ns()
         ref = None if self._horizon is None else self._horizon.lookup(sample.stamp_ns)
         if ref is None or self._effort_pub is None:
             self.diagnostics.bad_input(
@@ -276,6 +280,7 @@ class JointControllerNode(Node):
         out = self._law.compute(JointSample(sample.position, sample.velocity, ref.position,
                                             ref.velocity, ref.acceleration, inertia), self._dt)
         self._compute_ns.add(time.perf_counter_ns() - started)
+        self._compute_cpu_ns.add(time.thread_time_ns() - cpu_started)
         self._last_stamp_ns = sample.stamp_ns
         self._previous_stamp_ns = sample.stamp_ns
         self._effort_pub.publish(self._effort_buffer.effort(sample.stamp_ns, out.effort))
@@ -291,7 +296,9 @@ class JointControllerNode(Node):
             self.diagnostics.set_values({
                 "compute_us_p50": f"{self._compute_ns.quantile(0.5) / 1e3:.2f}",
                 "compute_us_p99": f"{self._compute_ns.quantile(0.99) / 1e3:.2f}",
-                "compute_us_max": f"{self._compute_ns.max / 1e3:.2f}"})
+                "compute_us_max": f"{self._compute_ns.max / 1e3:.2f}",
+                "compute_cpu_us_p50": f"{self._compute_cpu_ns.quantile(0.5) / 1e3:.2f}",
+                "compute_cpu_us_p99": f"{self._compute_cpu_ns.quantile(0.99) / 1e3:.2f}"})
 
     def _on_reset(self, _request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:

@@ -172,7 +172,7 @@ class NodeDiagnostics:
         self._error = ""
         self._publisher = node.create_publisher(
             conversions.DiagnosticArray, DIAGNOSTICS_TOPIC, default_qos())
-        self._timer = node.create_timer(publish_period_s, self.publish)
+        self._timer = node.create_timer(publish_period_s, self._publish_periodically)
 
     @property
     def name(self) -> str:
@@ -228,6 +228,16 @@ class NodeDiagnostics:
         stamp_ns = self._node.get_clock().now().nanoseconds
         self._publisher.publish(conversions.diagnostic_array_msg(
             stamp_ns, self.name, level, message, values))
+
+    def _publish_periodically(self) -> None:
+        # A tick can land while a signal shuts the context down; publishing then raises
+        # inside the executor, which logs it as FATAL although nothing is wrong.
+        if self._node.context.ok():
+            try:
+                self.publish()
+            except Exception:  # noqa: BLE001 - re-raised unless the context just went down
+                if self._node.context.ok():
+                    raise
 
     def destroy(self) -> None:
         self._node.destroy_timer(self._timer)

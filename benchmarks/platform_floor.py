@@ -7,16 +7,30 @@ Prints (no assertions; see docs/performance.md):
 - the round trip of one byte over two pipes between two processes (two wake-ups, no
   Python or DDS work to speak of);
 - the process CPU per tick of an empty 1 kHz rclpy timer on the EventsExecutor, the
-  cost of the realtime plant's tick before it does anything.
+  cost of the realtime plant's tick before it does anything;
+- the smallest loop over rclpy and Fast DDS: a node that sends one-value
+  ``sensor_msgs/JointState`` samples to one or two echo processes, which send each one
+  straight back (the same QoS as the control loop, nothing else published). Lockstep
+  (the next sample once every echo answered): round trips per second and the one-way
+  hop time. Realtime (a sample every 1 ms on a steady timer, as plant_sim): the share of
+  ticks before every echo answered the last sample, the floor of the realtime plant's
+  deadline-miss rate, and the round-trip latency.
+
+Its echo role, started by it: ``platform_floor.py echo NAME``.
 """
 
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 import time
+
+import numpy as np
 
 ROUND_TRIPS = 20000
 TIMER_S = 2.0
+LOOP_SAMPLES = 3000
 
 
 def pipe_round_trip_us() -> tuple[float, float]:
@@ -68,7 +82,124 @@ def empty_timer_cpu_us(period_s: float = 0.001) -> tuple[float, float]:
     return rate, per_tick
 
 
+def run_echo(name: str) -> None:
+    """Answer each sample on ``/<name>/ping`` with its send time and the receive time."""
+    import rclpy
+    import rclpy.experimental
+    from sensor_msgs.msg import JointState
+
+    from adaptive_joint_ctrl.qos import control_input_qos, telemetry_qos
+
+    rclpy.init()
+    try:
+        node = rclpy.create_node(f"echo_{name}")
+        pub = node.create_publisher(JointState, f"/{name}/pong", telemetry_qos())
+        reply = JointState(name=[name])
+
+        def on_ping(msg) -> None:
+            reply.position = [msg.position[0], time.monotonic()]
+            pub.publish(reply)
+
+        node.create_subscription(JointState, f"/{name}/ping", on_ping, control_input_qos())
+        executor = rclpy.experimental.EventsExecutor()
+        executor.add_node(node)
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    finally:
+        rclpy.try_shutdown()
+
+
+def smallest_loop(n_echoes: int, period_s: float | None) -> dict[str, float]:
+    """Figures of the loop with ``n_echoes`` echo processes; lockstep if ``period_s`` is
+    None, else a steady timer of that period. Times in us."""
+    import rclpy
+    import rclpy.experimental
+    from rclpy.clock import Clock, ClockType
+    from sensor_msgs.msg import JointState
+
+    from adaptive_joint_ctrl.qos import control_input_qos, telemetry_qos
+
+    names = [f"echo{i}" for i in range(n_echoes)]
+    echoes = [subprocess.Popen([sys.executable, __file__, "echo", n]) for n in names]
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    hops, round_trips = [], []
+    sent = {"k": 0, "at": 0.0, "misses": 0}
+    answered: set[str] = set()
+    try:
+        node = rclpy.create_node("smallest_loop", context=context)
+        pubs = [node.create_publisher(JointState, f"/{n}/ping", telemetry_qos())
+                for n in names]
+        ping = JointState(name=["ping"])
+
+        def send() -> None:
+            if sent["k"] and len(answered) < n_echoes:
+                sent["misses"] += 1
+            answered.clear()
+            sent["k"] += 1
+            sent["at"] = time.monotonic()
+            ping.position = [sent["at"]]
+            for pub in pubs:
+                pub.publish(ping)
+
+        def on_pong(name: str, msg) -> None:
+            now = time.monotonic()
+            sent_at, received_at = msg.position
+            if sent_at != sent["at"]:
+                return  # an answer to an older sample: late
+            hops.append(received_at - sent_at)
+            round_trips.append(now - sent_at)
+            answered.add(name)
+            if period_s is None and len(answered) == n_echoes:
+                send()
+
+        subs = [node.create_subscription(JointState, f"/{n}/pong",
+                                         lambda m, n=n: on_pong(n, m), control_input_qos())
+                for n in names]
+        executor = rclpy.experimental.EventsExecutor(context=context)
+        executor.add_node(node)
+        deadline = time.monotonic() + 60.0
+        while not (all(p.get_subscription_count() for p in pubs)
+                   and all(s.get_publisher_count() for s in subs)):
+            if time.monotonic() > deadline:
+                raise RuntimeError("the echo processes did not match within 60 s")
+            executor.spin_once(timeout_sec=0.05)
+        start = time.monotonic()
+        if period_s is None:
+            send()
+        else:
+            node.create_timer(period_s, send, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        while sent["k"] < LOOP_SAMPLES:
+            executor.spin_once(timeout_sec=0.5)
+        wall = time.monotonic() - start
+    finally:
+        rclpy.try_shutdown(context=context)
+        for echo in echoes:
+            echo.terminate()
+            echo.wait(timeout=10)
+    hop, trip = 1e6 * np.array(hops), 1e6 * np.array(round_trips)
+    return {"samples_per_s": sent["k"] / wall, "miss_rate": sent["misses"] / sent["k"],
+            "hop_p50": float(np.percentile(hop, 50)), "hop_p99": float(np.percentile(hop, 99)),
+            "trip_p50": float(np.percentile(trip, 50)),
+            "trip_p99": float(np.percentile(trip, 99)), "trip_max": float(trip.max())}
+
+
+def print_loop(label: str, f: dict[str, float], realtime: bool) -> None:
+    rate = (f"tick miss rate {f['miss_rate']:.4f}" if realtime
+            else f"{f['samples_per_s']:.0f} round trips/s")
+    print(f"smallest rclpy loop, {label}: {rate}; hop p50/p99 {f['hop_p50']:.0f}/"
+          f"{f['hop_p99']:.0f} us; round trip p50/p99/max {f['trip_p50']:.0f}/"
+          f"{f['trip_p99']:.0f}/{f['trip_max']:.0f} us")
+
+
 def main() -> None:
+    if sys.argv[1:2] == ["echo"]:
+        run_echo(sys.argv[2])
+        return
+    os.environ.setdefault("ROS_DOMAIN_ID", "221")
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()}")
     wall, cpu = pipe_round_trip_us()
     print(f"pipe round trip between two processes: {wall:.1f} us wall, {cpu:.1f} us CPU "
@@ -76,6 +207,10 @@ def main() -> None:
     rate, per_tick = empty_timer_cpu_us()
     print(f"empty 1 kHz rclpy timer (EventsExecutor): {rate:.0f} ticks/s, {per_tick:.0f} us "
           f"of process CPU per tick")
+    for n_echoes in (1, 2):
+        label = f"{n_echoes} echo process{'es' if n_echoes > 1 else ''}"
+        print_loop(f"lockstep, {label}", smallest_loop(n_echoes, None), False)
+        print_loop(f"1 kHz timer, {label}", smallest_loop(n_echoes, 0.001), True)
 
 
 if __name__ == "__main__":

@@ -104,9 +104,10 @@ def system_run(name: str, duration: float, mode: str) -> dict[str, str]:
         bringup.run()
     values = dict(bringup.record.plant_diagnostics)
     for node, diag in bringup.record.node_diagnostics.items():
-        if "compute_us_p50" in diag:
-            values[f"{node} compute_us p50/p99"] = (f"{diag['compute_us_p50']}/"
-                                                    f"{diag['compute_us_p99']}")
+        for figure in ("compute_us", "compute_cpu_us"):
+            if f"{figure}_p50" in diag:
+                values[f"{node} {figure} p50/p99"] = (f"{diag[f'{figure}_p50']}/"
+                                                      f"{diag[f'{figure}_p99']}")
     return values
 
 

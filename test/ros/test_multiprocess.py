@@ -83,7 +83,11 @@ from adaptive_joint_ctrl.node_diagnostics import spin_node
 class HangsInDestroy(Node):
     def __init__(self):
         super().__init__("hangs_in_destroy")
-        self.get_logger().info("built")
+        self.timer = self.create_timer(0.01, self.say_spinning)
+
+    def say_spinning(self):
+        self.timer.cancel()
+        self.get_logger().info("spinning")  # printed from inside the spin
 
     def destroy_node(self):
         threading.Event().wait()
@@ -96,7 +100,7 @@ def test_a_hung_tear_down_is_abandoned_with_the_stacks(domain_id):
     proc = subprocess.Popen([sys.executable, "-c", HANGING_NODE], stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
     with reaped(proc):
-        assert "built" in proc.stdout.readline()
+        assert "spinning" in proc.stdout.readline()
         proc.send_signal(signal.SIGINT)
         output, _ = proc.communicate(timeout=TEAR_DOWN_LIMIT_S + 20)
     assert proc.returncode == 0, output
