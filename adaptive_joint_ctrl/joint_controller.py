@@ -279,8 +279,10 @@ class JointControllerNode(Node):
             return
         out = self._law.compute(JointSample(sample.position, sample.velocity, ref.position,
                                             ref.velocity, ref.acceleration, inertia), self._dt)
-        self._compute_ns.add(time.perf_counter_ns() - started)
-        self._compute_cpu_ns.add(time.thread_time_ns() - cpu_started)
+        elapsed_ns = time.perf_counter_ns() - started
+        cpu_ns = time.thread_time_ns() - cpu_started
+        self._compute_ns.add(elapsed_ns)
+        self._compute_cpu_ns.add(cpu_ns)
         self._last_stamp_ns = sample.stamp_ns
         self._previous_stamp_ns = sample.stamp_ns
         self._effort_pub.publish(self._effort_buffer.effort(sample.stamp_ns, out.effort))
