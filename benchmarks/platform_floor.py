@@ -117,6 +117,7 @@ def smallest_loop(n_echoes: int, period_s: float | None) -> dict[str, float]:
     import rclpy
     import rclpy.experimental
     from rclpy.clock import Clock, ClockType
+    from ros_bare_transport import wait_for_graph  # this script's folder is on the path
     from sensor_msgs.msg import JointState
 
     from adaptive_joint_ctrl.qos import control_input_qos, telemetry_qos
@@ -160,12 +161,7 @@ def smallest_loop(n_echoes: int, period_s: float | None) -> dict[str, float]:
                 for n in names]
         executor = rclpy.experimental.EventsExecutor(context=context)
         executor.add_node(node)
-        deadline = time.monotonic() + 60.0
-        while not (all(p.get_subscription_count() for p in pubs)
-                   and all(s.get_publisher_count() for s in subs)):
-            if time.monotonic() > deadline:
-                raise RuntimeError("the echo processes did not match within 60 s")
-            executor.spin_once(timeout_sec=0.05)
+        wait_for_graph(executor, subs, pubs)
         start = time.monotonic()
         if period_s is None:
             send()

@@ -78,7 +78,7 @@ def wait_for_graph(executor, subs: list, pubs: list) -> None:
     while not (all(s.get_publisher_count() for s in subs)
                and all(p.get_subscription_count() for p in pubs)):
         if time.monotonic() > deadline:
-            raise RuntimeError("the bare controllers did not appear within 60 s")
+            raise RuntimeError("the peer processes did not match within 60 s")
         executor.spin_once(timeout_sec=0.05)
 
 
