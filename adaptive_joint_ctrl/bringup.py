@@ -72,8 +72,9 @@ class RunRecord:
 
     def complete(self, period_ns: int) -> bool:
         """The plant reported the end and every step's messages are here: the plant's
-        own, and a controller state for every joint and step but those the plant
-        bridged with its safe action (counted in its ``safe_actions``)."""
+        own, and a controller state for every joint and step but those the plant went
+        through without an answer (its ``safe_actions`` in lockstep, ``deadline_misses``
+        in realtime: a state lost while discovery completed is never answered)."""
         if self.plant_state not in ("finished", "diverged"):
             return False
         stamps = [k * period_ns for k in range(self.plant_final_step)]
@@ -82,7 +83,9 @@ class RunRecord:
             return False
         unanswered = sum(s not in self.controller[j] for j in self.joint_names
                          for s in stamps)
-        return unanswered <= int(self.plant_diagnostics.get("safe_actions", "0"))
+        bridged = sum(int(self.plant_diagnostics.get(key, "0"))
+                      for key in ("safe_actions", "deadline_misses"))
+        return unanswered <= bridged
 
 
 def result_from_record(record: RunRecord, scenario: Scenario) -> SimulationResult:

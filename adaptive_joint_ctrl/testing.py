@@ -84,11 +84,14 @@ def overrides(values: dict[str, Any]) -> list[Parameter]:
 
 
 def scenario_nodes(scenario: Scenario, context: Context,
-                   changes: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
+                   changes: dict[str, dict[str, Any]] | None = None,
+                   extra_readers: int = 0) -> dict[str, Any]:
     """Plant, reference generator and one controller per joint for ``scenario``.
 
-    Parameters come from the scenario as in its ROS params file, updated by per-node
-    ``changes``; the nodes are keyed by node name, to be added to one executor.
+    Parameters come from the scenario as in its ROS params file, with
+    ``extra_subscribers = extra_readers`` for the plant and the controllers (a test's
+    collector or recorder), updated by per-node ``changes``; the nodes are keyed by node
+    name, to be added to one executor.
     """
     from adaptive_joint_ctrl.joint_controller import JointControllerNode
     from adaptive_joint_ctrl.reference_generator import ReferenceGeneratorNode
@@ -96,6 +99,8 @@ def scenario_nodes(scenario: Scenario, context: Context,
 
     params = {node: dict(section["ros__parameters"])
               for node, section in scenario_params(scenario).items()}
+    for name in (PLANT_NODE, *map(controller_node_name, scenario.joint_names)):
+        params[name]["extra_subscribers"] = extra_readers
     for node, values in (changes or {}).items():
         params[node].update(values)
     nodes = {REFERENCE_NODE: ReferenceGeneratorNode(

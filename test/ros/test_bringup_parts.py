@@ -38,6 +38,8 @@ def test_a_step_the_plant_bridged_needs_no_controller_state():
     assert record.complete(PERIOD_NS)
     record.plant_diagnostics["safe_actions"] = "0"
     assert not record.complete(PERIOD_NS)
+    record.plant_diagnostics["deadline_misses"] = "1"  # realtime: a tick without it
+    assert record.complete(PERIOD_NS)
 
 
 def test_a_missing_plant_message_keeps_the_record_open():

@@ -17,7 +17,7 @@ CASES = [("sim1_p1", 3.0), ("sim4_all", 3.0), ("ch5_est_p3", 1.0)]
 
 
 def run_in_process(scenario, context, executor, changes=None, timeout_s=120.0):
-    nodes = scenario_nodes(scenario, context, changes)
+    nodes = scenario_nodes(scenario, context, changes, extra_readers=1)
     collector = RunCollector(scenario.joint_names, scenario.timing.control_period_ns,
                              context=context)
     for node in (*nodes.values(), collector):

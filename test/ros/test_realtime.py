@@ -57,8 +57,8 @@ def test_realtime_applies_each_fresh_effort_over_its_own_step(context, executor)
     With no miss at all (likely at a 5 ms period) the run is the offline one."""
     scenario = load_scenario("sim1_p3", {"timing.duration_s": 0.5,
                                          "timing.control_period_s": 0.005})
-    nodes = scenario_nodes(scenario, context, {PLANT_NODE: {
-        "timing_mode": "realtime", "extra_subscribers": 1}})
+    nodes = scenario_nodes(scenario, context, {PLANT_NODE: {"timing_mode": "realtime"}},
+                           extra_readers=1)
     collector = RunCollector(scenario.joint_names, scenario.timing.control_period_ns,
                              context=context)
     for node in (*nodes.values(), collector):
