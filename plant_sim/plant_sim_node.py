@@ -296,7 +296,7 @@ class PlantSimNode(Node):
             self._try_advance()
 
     def _wrong_stamp(self, joint: str, stamp_ns: int, effort: float) -> None:
-        j = self.joint_names.index(joint)
+        j = self._joint_index[joint]
         previous = None if self._awaiting_ns is None else self._awaiting_ns - self.period_ns
         if self.realtime and self._awaiting_ns is not None and stamp_ns < self._awaiting_ns:
             # Late but valid: the newest effort is what a zero-order hold applies.
@@ -323,7 +323,7 @@ class PlantSimNode(Node):
             self.diagnostics.bad_input(error.kind, f"/external_torque rejected: {error}")
             return
         for name, value in torques.items():
-            self._external_runtime[self.joint_names.index(name)] = value
+            self._external_runtime[self._joint_index[name]] = value
         self.diagnostics.count("external_torques")
         self.get_logger().info(f"external torque now {self._external_runtime} N m")
 
