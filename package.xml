@@ -11,6 +11,10 @@
   <maintainer email="maintainers@adaptive-joint-ctrl.org">adaptive_joint_ctrl maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- Optional: a C compiler and the Python headers build the compiled plant step
+       (plant_sim/_puma_rk4.c); without them the package uses the Python one. -->
+  <build_depend>python3-dev</build_depend>
+
   <exec_depend>rclpy</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>

@@ -3,7 +3,7 @@ adaptive_joint_ctrl and plant_sim (ament_python)."""
 
 from glob import glob
 
-from setuptools import find_packages, setup
+from setuptools import Extension, find_packages, setup
 
 PACKAGE = "adaptive_joint_ctrl"
 
@@ -22,11 +22,21 @@ CONSOLE_SCRIPTS = [
     "adaptive-joint-run = adaptive_joint_ctrl.bringup:main",
 ]
 
+# The plant's held RK4 period in C, bit-identical to the Python one (plant_sim/model.py).
+# optional: where no C compiler or Python headers exist, the build goes on without it and
+# the plant uses the Python step. The flags keep C's arithmetic exactly Python's: no fused
+# multiply-add, and libm's own pow, sin and cos.
+COMPILED_RK4 = Extension(
+    "plant_sim._puma_rk4", ["plant_sim/_puma_rk4.c"], optional=True,
+    extra_compile_args=["-O2", "-std=c99", "-ffp-contract=off", "-fno-fast-math",
+                        "-fno-builtin"])
+
 setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(include=["adaptive_joint_ctrl", "adaptive_joint_ctrl.*",
                                     "plant_sim", "plant_sim.*"]),
+    ext_modules=[COMPILED_RK4],
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),

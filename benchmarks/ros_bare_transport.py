@@ -102,6 +102,7 @@ def run_plant(n_steps: int, joints: list[str]) -> None:
     executor = rclpy.experimental.EventsExecutor()
     executor.add_node(node)
     wait_for_graph(executor, subs, plant.joint_pubs)
+    print("stepping", flush=True)  # for a caller that measures the processes' CPU
     started, started_cpu = time.monotonic(), time.process_time()
     plant.publish_state()
     while plant.step < n_steps:

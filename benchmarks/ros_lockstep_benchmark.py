@@ -46,7 +46,7 @@ def bare_limit(n_steps: int, joints: list[str], period_s: float | None = None
     finally:
         stop_children(children)
     return {key: float(value) for key, value in
-            (item.split("=") for item in out.split())}
+            (item.split("=") for item in out.split() if "=" in item)}
 
 
 def closing_figures(line: str) -> dict[str, float]:
@@ -66,10 +66,28 @@ def closing_figures(line: str) -> dict[str, float]:
     return figures
 
 
+# The line each node logs once its participant exists (see the nodes' constructors).
+STARTED_LINE = {"reference_generator": "reference points", "plant_sim": " plant, joints "}
+
+
+def wait_for_line(log: Path, text: str, timeout_s: float) -> str:
+    """The first line of ``log`` that contains ``text``, polled until ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if log.exists():
+            for line in log.read_text().splitlines():
+                if text in line:
+                    return line
+        time.sleep(0.05)
+    raise RuntimeError(f"{log.name} did not log {text!r} within {timeout_s} s")
+
+
 def four_processes(name: str, duration: float, mode: str = "lockstep",
-                   period_s: float | None = None) -> dict[str, float]:
+                   period_s: float | None = None, plant_step: str = "auto"
+                   ) -> dict[str, float]:
     """Reference, two controllers and plant alone (no reader other than the controllers:
-    the topology of the bare limit): the figures of the plant's closing log line."""
+    the topology of the bare limit): the figures of the plant's closing log line.
+    ``plant_step`` is the plant's RK4 (``auto``, ``compiled`` or ``python``)."""
     overrides = {"timing.duration_s": duration}
     if period_s is not None:
         overrides["timing.control_period_s"] = period_s
@@ -79,19 +97,17 @@ def four_processes(name: str, duration: float, mode: str = "lockstep",
         children = []
         try:
             for child_name, command in system_commands(scenario, params, mode, 0):
-                if child_name == "plant_sim":
-                    command = [*command, "-p", "autostart:=true"]  # the last one wins
+                if child_name == "plant_sim":  # the last value of a parameter wins
+                    command = [*command, "-p", "autostart:=true", "-p",
+                               f"plant_step:={plant_step}"]
                 children.append(start_child(child_name, command, Path(out) / "logs"))
-                time.sleep(1.0)  # one participant at a time (docs/ros_interface.md)
-            log = Path(out) / "logs" / "plant_sim.log"
-            deadline = time.monotonic() + 120
-            while time.monotonic() < deadline:
-                found = re.search(r"(finished|diverged).*\(\d+ steps per wall second.*",
-                                  log.read_text())
-                if found:
-                    return closing_figures(found.group(0))
-                time.sleep(0.2)
-            raise RuntimeError("the plant did not finish")
+                # One participant at a time (docs/ros_interface.md): the next starts once
+                # this one has logged from its constructor.
+                wait_for_line(Path(out) / "logs" / f"{child_name}.log",
+                              STARTED_LINE.get(child_name, "controlling joint"), 60.0)
+            closing = wait_for_line(Path(out) / "logs" / "plant_sim.log", " steps per wall "
+                                    "second", 120.0)
+            return closing_figures(re.search(r"(finished|diverged).*", closing).group(0))
         finally:
             stop_children(children)
 
@@ -130,17 +146,22 @@ def law_compute_us(n_steps: int = 3000, repeats: int = 5) -> tuple[float, float]
 
 
 def lockstep_rounds(rounds: int, n_steps: int, joints: list[str]) -> None:
-    system, bare, bringup = [], [], []
+    system, python_step, bare, bringup = [], [], [], []
     for round_ in range(rounds):
         bare_run = bare_limit(n_steps, joints)
         bare.append(bare_run["steps_per_wall_s"])
         run = four_processes("sim4_all", n_steps / 1000.0)
         system.append(run["steps_per_wall_s"])
+        python_step.append(four_processes("sim4_all", n_steps / 1000.0,
+                                          plant_step="python")["steps_per_wall_s"])
         diag = system_run("sim4_all", n_steps / 1000.0, "lockstep")
         bringup.append(float(diag["steps_per_wall_s"]))
-        print(f"round {round_ + 1}: 4-process system {system[-1]:.0f} steps/s, bare transport "
-              f"{bare[-1]:.0f} steps/s, ratio {system[-1] / bare[-1]:.2f}; plant process CPU "
-              f"per step {run['process_cpu_us_per_step']:.0f} us (bare "
+        step = diag.get("plant_step", "?")
+        print(f"round {round_ + 1}: 4-process system {system[-1]:.0f} steps/s ({step} RK4; "
+              f"{python_step[-1]:.0f} with the Python RK4), bare "
+              f"transport {bare[-1]:.0f} steps/s, ratio {system[-1] / bare[-1]:.2f} (Python "
+              f"RK4 {python_step[-1] / bare[-1]:.2f}); plant process CPU per step "
+              f"{run['process_cpu_us_per_step']:.0f} us (bare "
               f"{bare_run['process_cpu_us_per_step']:.0f} us); full bring-up (+ collector "
               f"process) {bringup[-1]:.0f} steps/s; "
               + "; ".join(f"{k} {v}" for k, v in diag.items() if "compute" in k), flush=True)
@@ -149,7 +170,9 @@ def lockstep_rounds(rounds: int, n_steps: int, joints: list[str]) -> None:
     print(f"lockstep sim4_all, 4 processes: median {s:.0f} steps/s = {s / 1000:.2f}x real time "
           f"at 1 ms; bare transport limit median {b:.0f} steps/s; ratio of the medians "
           f"{s / b:.2f}, per round {min(ratios):.2f} to {max(ratios):.2f} (targets: ratio >= "
-          f"0.8, >= 1.5x real time); bring-up with its collector: median "
+          f"0.8, >= 1.5x real time); with the Python RK4: median "
+          f"{statistics.median(python_step):.0f} steps/s, ratio "
+          f"{statistics.median(python_step) / b:.2f}; bring-up with its collector: median "
           f"{statistics.median(bringup):.0f} steps/s", flush=True)
 
 
@@ -189,12 +212,16 @@ def main() -> None:
     # the efforts a deadline miss holds one more period are enough to make it diverge.
     # sim1_p3 has the margin to run to the end, so its miss rate is over the whole run.
     parser.add_argument("--realtime-scenario", default="sim1_p3")
+    parser.add_argument("--lockstep-only", action="store_true",
+                        help="only the lockstep rounds (no realtime runs)")
     args = parser.parse_args()
     os.environ.setdefault("ROS_DOMAIN_ID", "222")
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()}")
     joints = list(load_scenario("sim4_all").joint_names)
     lockstep_rounds(args.rounds, args.steps, joints)
+    if args.lockstep_only:
+        return
     realtime_rounds(args.realtime_scenario, args.realtime_s,
                     [float(p) for p in args.realtime_periods.split(",")], joints)
     p50, p99 = law_compute_us()

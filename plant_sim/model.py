@@ -14,6 +14,11 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
+try:  # the optional compiled step (setup.py builds it where a C compiler is available)
+    from plant_sim import _puma_rk4
+except ImportError:  # pragma: no cover - depends on the build machine
+    _puma_rk4 = None
+
 Vector = tuple[float, ...]
 Matrix = tuple[tuple[float, ...], ...]
 Dynamics = Callable[[float, Sequence[float], Sequence[float]], Vector]
@@ -21,6 +26,12 @@ Dynamics = Callable[[float, Sequence[float], Sequence[float]], Vector]
 HeldStep = Callable[[Sequence[float], Sequence[float], float, int], Vector]
 
 STANDARD_GRAVITY = 9.81
+HELD_STEP_IMPLEMENTATIONS = ("auto", "compiled", "python")
+
+
+def compiled_step_available() -> bool:
+    """Whether ``plant_sim._puma_rk4`` (the compiled held RK4 period) was built."""
+    return _puma_rk4 is not None
 
 
 @dataclass(frozen=True)
@@ -241,7 +252,8 @@ class Puma560TwoLink:
 
         return derivative
 
-    def held_step_function(self, conditions: PlantConditions) -> HeldStep:
+    def held_step_function(self, conditions: PlantConditions,
+                           implementation: str = "auto") -> HeldStep:
         """Fused ``step(x, u, period, substeps)``: one control period with ``u`` held.
 
         ``step`` returns exactly what
@@ -249,12 +261,16 @@ class Puma560TwoLink:
         returns, bit for bit, at any ``t`` (the dynamics are time-invariant within a
         period): it performs the same floating-point operations in the same order, on
         scalar locals instead of lists and tuples, and calls the fused acceleration
-        directly.
+        directly. The compiled step (``plant_sim/_puma_rk4.c``) is the same operations in
+        C, about 20 times faster, with the same results and the same exceptions.
 
         Parameters
         ----------
         conditions : PlantConditions
             Payload and gravity scale, fixed for every call of the returned ``step``.
+        implementation : {"auto", "compiled", "python"}
+            ``auto`` takes the compiled step where it was built, else the Python one;
+            ``compiled`` raises ``RuntimeError`` where it was not built.
 
         Returns
         -------
@@ -265,6 +281,34 @@ class Puma560TwoLink:
             Raises ``ValueError`` for a bad ``period`` or ``substeps``, as
             ``integrate_held`` does.
         """
+        if implementation not in HELD_STEP_IMPLEMENTATIONS:
+            raise ValueError(f"implementation must be one of {HELD_STEP_IMPLEMENTATIONS}, "
+                             f"got {implementation!r}")
+        if implementation == "compiled" and _puma_rk4 is None:
+            raise RuntimeError("plant_sim._puma_rk4 was not built (no C compiler at install "
+                               "time?): use implementation='python'")
+        if implementation != "python" and _puma_rk4 is not None:
+            return self._compiled_held_step(conditions)
+        return self._python_held_step(conditions)
+
+    def _compiled_held_step(self, conditions: PlantConditions) -> HeldStep:
+        p = self._p
+        constants = (-p.l1, -p.l2, p.l1, p.l2, p.a1, p.a2, 0.5 * p.a2, -p.a2, p.a3, p.a4,
+                     p.a5, p.v1, p.v2, p.v3, p.v4, p.gravity, float(conditions.payload_kg),
+                     float(conditions.gravity_scale))
+        held_step = _puma_rk4.held_step
+
+        def step(x: Sequence[float], u: Sequence[float], period: float,
+                 substeps: int) -> Vector:
+            if substeps < 1:
+                raise ValueError(f"substeps must be >= 1, got {substeps}")
+            if not period > 0.0:
+                raise ValueError(f"period must be > 0 s, got {period}")
+            return held_step(constants, x, u, period, substeps)
+
+        return step
+
+    def _python_held_step(self, conditions: PlantConditions) -> HeldStep:
         acceleration = self._acceleration
         m = conditions.payload_kg
         s = conditions.gravity_scale

@@ -37,7 +37,13 @@ from adaptive_joint_ctrl.node_diagnostics import LogHistogram, NodeDiagnostics, 
 from adaptive_joint_ctrl.qos import clock_qos, control_input_qos, default_qos, telemetry_qos
 from adaptive_joint_ctrl.ros_params import RosParam, declare, refusal
 from plant_sim.disturbances import DisturbanceSchedule
-from plant_sim.model import PlantConditions, Puma560Params, Puma560TwoLink
+from plant_sim.model import (
+    HELD_STEP_IMPLEMENTATIONS,
+    PlantConditions,
+    Puma560Params,
+    Puma560TwoLink,
+    compiled_step_available,
+)
 
 DUPLICATE_EFFORT = "duplicate_effort"
 PUBLISHER_CONFLICT = "effort_publisher_conflict"
@@ -64,6 +70,9 @@ def base_params() -> tuple[RosParam, ...]:
                  choices=("lockstep", "realtime"), read_only=True),
         RosParam("control_period", 0.001, "control period, s", 1e-6, 10.0, read_only=True),
         RosParam("plant_substeps", 4, "RK4 substeps per period", 1, 1000, read_only=True),
+        RosParam("plant_step", "auto", "RK4 period: compiled (plant_sim/_puma_rk4.c), python, "
+                 "or auto (compiled where it was built); the same results",
+                 choices=HELD_STEP_IMPLEMENTATIONS, read_only=True),
         RosParam("duration", 3.0, "run length, s; 0 = until stopped", 0.0, 1e7,
                  read_only=True),
         RosParam("payload_kg", 0.0, "initial payload, kg", 0.0, 1e4, read_only=True),
@@ -124,6 +133,7 @@ class PlantSimNode(Node):
         self.realtime = cfg["timing_mode"] == "realtime"
         self.diagnostics = NodeDiagnostics(self, BAD_KEYS, OTHER_KEYS,
                                            refresh=self._report_latency)
+        self.diagnostics.set_value("plant_step", self.plant_step)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._latency_ns = LogHistogram()
         self._external_runtime = [0.0] * n
@@ -144,7 +154,8 @@ class PlantSimNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.get_logger().info(
             f"{cfg['timing_mode']} plant, joints {list(self.joint_names)}, period "
-            f"{cfg['control_period']} s, {self.n_steps or 'unbounded'} steps; waiting for "
+            f"{cfg['control_period']} s, {self.n_steps or 'unbounded'} steps, "
+            f"{self.plant_step} RK4; waiting for "
             f"controllers" + ("" if cfg["autostart"] else " and ~/start"))
 
     # --- set-up --------------------------------------------------------------------
@@ -171,8 +182,18 @@ class PlantSimNode(Node):
             raise ValueError(f"disturbances: {error}") from error
         self.schedule = schedule
         initial = tuple(cfg["initial_positions"]) + tuple(cfg["initial_velocities"])
+        if cfg["plant_step"] == "compiled" and not compiled_step_available():
+            raise ValueError("plant_step is 'compiled' but plant_sim._puma_rk4 was not built "
+                             "(no C compiler at install time?)")
         return PlantStepper(model, schedule, limits_from_param(cfg["effort_limits"]),
-                            cfg["control_period"], cfg["plant_substeps"], initial)
+                            cfg["control_period"], cfg["plant_substeps"], initial,
+                            cfg["plant_step"])
+
+    @property
+    def plant_step(self) -> str:
+        """The RK4 implementation in use: ``compiled`` or ``python``."""
+        wanted = self.stepper.implementation
+        return "compiled" if wanted != "python" and compiled_step_available() else "python"
 
     def _create_interfaces(self) -> None:
         self._clock_pub = self.create_publisher(conversions.Clock, "/clock", clock_qos())

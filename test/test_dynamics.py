@@ -20,10 +20,17 @@ from plant_sim.model import (
     Puma560Params,
     Puma560TwoLink,
     arm_derivative,
+    compiled_step_available,
 )
 
 FD_STEP = 1e-6
 N_RANDOM = 50
+# Both held steps: the compiled one only where setup.py could build it (a C compiler).
+IMPLEMENTATIONS = [
+    "python",
+    pytest.param("compiled", marks=pytest.mark.skipif(
+        not compiled_step_available(), reason="plant_sim._puma_rk4 was not built")),
+]
 
 
 @pytest.fixture
@@ -274,12 +281,13 @@ def random_held_cases(rng: np.random.Generator, n: int = 3000):
         yield x, u, conditions, substeps, period
 
 
-def test_fused_held_step_equals_generic_rk4_bit_for_bit(rng):
+@pytest.mark.parametrize("implementation", IMPLEMENTATIONS)
+def test_fused_held_step_equals_generic_rk4_bit_for_bit(rng, implementation):
     """held_step_function must return exactly integrate_held on derivative_function (==,
     not allclose), for any start time t since the dynamics do not depend on it."""
     model = Puma560TwoLink()
     for x, u, conditions, substeps, period in random_held_cases(rng):
-        fused = model.held_step_function(conditions)(x, u, period, substeps)
+        fused = model.held_step_function(conditions, implementation)(x, u, period, substeps)
         generic = integrate_held(model.derivative_function(conditions),
                                  float(rng.uniform(0.0, 10.0)), x, u, period, substeps)
         assert type(fused) is tuple and len(fused) == 4
@@ -290,13 +298,15 @@ def test_fused_held_step_equals_generic_rk4_bit_for_bit(rng):
                               substeps) == fused
 
 
+@pytest.mark.parametrize("implementation", IMPLEMENTATIONS)
 @pytest.mark.parametrize("substeps", [3, 4])
 @pytest.mark.parametrize("payload_kg", [0.0, 10.0])
-def test_fused_held_step_equals_generic_rk4_over_a_trajectory(payload_kg, substeps):
+def test_fused_held_step_equals_generic_rk4_over_a_trajectory(payload_kg, substeps,
+                                                              implementation):
     """Chained periods stay identical: no drift of a last bit through repeated steps."""
     model = Puma560TwoLink()
     conditions = PlantConditions(payload_kg=payload_kg, gravity_scale=0.5)
-    step = model.held_step_function(conditions)
+    step = model.held_step_function(conditions, implementation)
     f = model.derivative_function(conditions)
     x_fused = x_generic = (-math.pi / 2, 0.0, 0.0, 0.0)
     for k in range(1000):
@@ -306,11 +316,13 @@ def test_fused_held_step_equals_generic_rk4_over_a_trajectory(payload_kg, subste
         assert x_fused == x_generic, k
 
 
+@pytest.mark.parametrize("implementation", IMPLEMENTATIONS)
 @pytest.mark.parametrize("period, substeps", [(1e-3, 0), (1e-3, -1), (0.0, 4), (-1e-3, 4),
                                               (math.nan, 4)])
-def test_fused_held_step_refuses_what_integrate_held_refuses(period, substeps):
+def test_fused_held_step_refuses_what_integrate_held_refuses(period, substeps,
+                                                              implementation):
     model = Puma560TwoLink()
-    step = model.held_step_function(PlantConditions())
+    step = model.held_step_function(PlantConditions(), implementation)
     f = model.derivative_function(PlantConditions())
     x, u = (0.1, 0.2, 0.3, 0.4), (1.0, 2.0)
     with pytest.raises(ValueError) as generic:
@@ -318,6 +330,53 @@ def test_fused_held_step_refuses_what_integrate_held_refuses(period, substeps):
     with pytest.raises(ValueError) as fused:
         step(x, u, period, substeps)
     assert str(fused.value) == str(generic.value)
+
+
+def _outcome(step, x, u, period, substeps):
+    """The state a held step returns, or the type of what it raised; NaN == NaN here."""
+    try:
+        return tuple("nan" if math.isnan(v) else v for v in step(x, u, period, substeps))
+    except (ArithmeticError, ValueError) as error:
+        return type(error)
+
+
+@pytest.mark.skipif(not compiled_step_available(), reason="plant_sim._puma_rk4 was not built")
+def test_compiled_held_step_equals_python_on_wide_and_diverging_states(rng):
+    """The same doubles, or the same exception, far outside the arm's working range too:
+    speeds up to 1e160 rad/s (products overflow to infinity, then an infinite angle makes
+    math.sin raise ValueError, as in a diverging run), infinities and NaNs, and zero or
+    tiny values (the special cases of float ** 2). Of these 3000 cases about 250 raise and
+    250 end in NaN."""
+    model = Puma560TwoLink()
+    specials = [0.0, -0.0, 1.0, -1.0, 1e-200, 1e160, -1e160, math.inf, -math.inf, math.nan]
+    for i in range(3000):
+        x = rng.uniform(-4.0, 4.0, 4) * 10.0 ** rng.uniform(-3.0, 3.0, 4)
+        if i % 3 == 0:
+            x[i % 4] = specials[(i // 3) % len(specials)]
+        x = tuple(float(v) for v in x)
+        u = tuple(float(v) for v in rng.uniform(-1e3, 1e3, 2))
+        conditions = PlantConditions(payload_kg=float(i % 2 * rng.uniform(0.0, 20.0)),
+                                     gravity_scale=float(rng.uniform(-1.0, 2.0)))
+        substeps, period = 1 + i % 5, float(rng.uniform(1e-5, 0.02))
+        python = _outcome(model.held_step_function(conditions, "python"), x, u, period,
+                          substeps)
+        compiled = _outcome(model.held_step_function(conditions, "compiled"), x, u, period,
+                            substeps)
+        assert compiled == python, (x, u, conditions, substeps, period)
+
+
+def test_held_step_implementation_choice(monkeypatch):
+    model = Puma560TwoLink()
+    with pytest.raises(ValueError, match="implementation"):
+        model.held_step_function(PlantConditions(), "numba")
+    monkeypatch.setattr("plant_sim.model._puma_rk4", None)
+    assert not compiled_step_available()
+    with pytest.raises(RuntimeError, match="not built"):
+        model.held_step_function(PlantConditions(), "compiled")
+    auto = model.held_step_function(PlantConditions())
+    python = model.held_step_function(PlantConditions(), "python")
+    x, u = (0.1, 0.2, 0.3, 0.4), (1.0, 2.0)
+    assert auto(x, u, 1e-3, 4) == python(x, u, 1e-3, 4)
 
 
 class _OnlyForwardDynamics:

@@ -19,6 +19,8 @@ from pathlib import Path
 
 import pytest
 
+from plant_sim.model import compiled_step_available
+
 REPO = Path(__file__).resolve().parents[1]
 PACKAGE = "adaptive_joint_ctrl"
 BUILD_TIMEOUT_S = 180
@@ -147,3 +149,24 @@ def test_symlink_install_builds(tmp_path):
     assert result.returncode == 0, result.stderr
     share = Path(result.stdout.strip())
     assert (share / "config" / "scenarios" / "sim4_all.yaml").is_file()
+
+
+def compiled_step_of(install: Path, cwd: Path) -> str:
+    """``plant_sim.model.compiled_step_available()`` and the module's path, as the
+    install's environment sees them."""
+    result = sourced(install, f"{sys.executable} -c \"import plant_sim.model as m; "
+                              f"print(m.compiled_step_available(), m.__file__)\"", cwd)
+    assert result.returncode == 0, result.stderr
+    return result.stdout.strip()
+
+
+@pytest.mark.skipif(not compiled_step_available(),
+                    reason="this machine did not build plant_sim._puma_rk4 (no C compiler)")
+@pytest.mark.parametrize("symlink", [False, True])
+def test_colcon_builds_the_compiled_plant_step(install, tmp_path, symlink):
+    """Where pip built the optional C step, colcon builds it too, in both layouts."""
+    if symlink:
+        install = build_workspace(tmp_path, "--symlink-install")
+    available, module_file = compiled_step_of(install, tmp_path).split(" ", 1)
+    assert available == "True"
+    assert str(install.parent) in module_file, module_file  # not this checkout's copy

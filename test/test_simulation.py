@@ -56,9 +56,9 @@ class _CountFusedSteps(_HideFusedStep):
         super().__init__(model, hide=())
         self.built = 0
 
-    def held_step_function(self, conditions):
+    def held_step_function(self, conditions, implementation="auto"):
         self.built += 1
-        return self._model.held_step_function(conditions)
+        return self._model.held_step_function(conditions, implementation)
 
 
 def _plant(model):

@@ -30,15 +30,19 @@ class PlantStepper:
     """Owns the plant state and advances it one control period with the torque held.
 
     This is the plant half of ``ClosedLoop``; the ROS plant node uses it alone. A model
-    that offers ``held_step_function(conditions)`` (the two-link PUMA does) is integrated
-    through that fused RK4 step, which is bit-identical to the generic path; any other
-    ``ArmModel`` goes through ``integrate_held`` on ``arm_derivative``.
+    that offers ``held_step_function(conditions, implementation)`` (the two-link PUMA
+    does, in Python and compiled) is integrated through that fused RK4 step, which is
+    bit-identical to the generic path; any other ``ArmModel`` goes through
+    ``integrate_held`` on ``arm_derivative``.
     """
 
     def __init__(self, model: ArmModel, schedule: DisturbanceSchedule,
                  effort_limits: Sequence[float | None], period_s: float, substeps: int,
-                 initial_state: Sequence[float]) -> None:
+                 initial_state: Sequence[float], implementation: str = "auto") -> None:
         self.model = model
+        # Which fused step to take ("auto", "compiled", "python"; see held_step_function):
+        # all give the same doubles.
+        self.implementation = implementation
         self.schedule = schedule
         self.effort_limits = tuple(effort_limits)
         self.period_s = period_s
@@ -104,7 +108,7 @@ class PlantStepper:
         if cache is None or cache[0] != conditions:
             fused = getattr(self.model, "held_step_function", None)
             if fused is not None:
-                cache = (conditions, fused(conditions), None)
+                cache = (conditions, fused(conditions, self.implementation), None)
             else:
                 cache = (conditions, None, arm_derivative(self.model, conditions))
             self._dynamics_cache = cache
