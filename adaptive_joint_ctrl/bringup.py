@@ -36,6 +36,7 @@ from adaptive_joint_ctrl.bag_io import SCENARIO_KEY
 from adaptive_joint_ctrl.conversions import BadInput, DiagnosticArray, JointState, JointTrajectory
 from adaptive_joint_ctrl.core.scenario import Scenario, load_scenario
 from adaptive_joint_ctrl.core.simulation import SimulationResult
+from adaptive_joint_ctrl.node_diagnostics import release_context
 from adaptive_joint_ctrl.qos import default_qos, reference_qos, telemetry_qos
 from adaptive_joint_ctrl.ros_params import (
     PLANT_NODE,
@@ -349,9 +350,11 @@ class BringUp:
         params_file = write_params_file(self.scenario, self.out_dir / "params.yaml")
         context = Context()
         rclpy.init(context=context, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+        executor, nodes = None, []
         try:
             collector = RunCollector(self.scenario.joint_names,
                                      self.scenario.timing.control_period_ns, context=context)
+            nodes.append(collector)
             executor = rclpy.experimental.EventsExecutor(context=context)
             executor.add_node(collector)
             try:
@@ -361,7 +364,7 @@ class BringUp:
             self.record = collector.record
             return result_from_record(collector.record, self.scenario)
         finally:
-            rclpy.try_shutdown(context=context)
+            release_context(context, executor, nodes)
 
     def _run_processes(self, executor, collector: RunCollector, params_file: Path) -> None:
         bag_exe = executable("bag_record") if self.record_bag else None

@@ -15,7 +15,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 
 from rclpy.node import Node
 
@@ -340,3 +340,25 @@ def _tear_down(executor: object, node: Node | None) -> None:
         if rclpy.ok():
             raise
         # The signal handler's own shutdown raced ours; the context is down either way.
+
+
+def release_context(context: object, executor: object = None,
+                    nodes: Sequence[Node] = ()) -> None:
+    """End a context made in a process that goes on (the bring-up, a test): its nodes,
+    the executor, then the context and its DDS participant.
+
+    ``rclpy.try_shutdown`` alone leaves the participant alive until every node on it is
+    destroyed: its readers stay matched to the next run's publishers in the same domain
+    and slow that run down (docs/performance.md, "A leftover participant").
+    """
+    for node in nodes:
+        for timer in list(node.timers):
+            timer.cancel()
+        if executor is not None:
+            executor.remove_node(node)
+    if executor is not None:
+        executor.shutdown()
+    for node in nodes:
+        node.destroy_node()
+    context.try_shutdown()
+    context.destroy()

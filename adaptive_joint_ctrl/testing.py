@@ -24,6 +24,7 @@ from rclpy.context import Context
 from rclpy.parameter import Parameter
 
 from adaptive_joint_ctrl.core.scenario import Scenario
+from adaptive_joint_ctrl.node_diagnostics import release_context
 from adaptive_joint_ctrl.ros_params import (
     PLANT_NODE,
     REFERENCE_NODE,
@@ -125,19 +126,26 @@ def domain_id(monkeypatch: pytest.MonkeyPatch) -> int:
 
 @pytest.fixture
 def context(domain_id: int) -> Iterator[Context]:
-    """An rclpy ``Context`` of this test's own, shut down afterwards."""
+    """An rclpy ``Context`` of this test's own, shut down and destroyed afterwards (with
+    its DDS participant, once the ``executor`` fixture has destroyed its nodes)."""
     ctx = new_context(domain_id)
     try:
         yield ctx
     finally:
-        rclpy.try_shutdown(context=ctx)
+        release_context(ctx)
 
 
 @pytest.fixture
 def executor(context: Context) -> Iterator[Any]:
-    """An ``EventsExecutor`` on the test's context."""
+    """An ``EventsExecutor`` on the test's context; the nodes still on it at the end are
+    destroyed with it."""
     ex = rclpy.experimental.EventsExecutor(context=context)
     try:
         yield ex
     finally:
+        nodes = list(ex.get_nodes())
+        for node in nodes:
+            ex.remove_node(node)
         ex.shutdown()
+        for node in nodes:
+            node.destroy_node()

@@ -1,13 +1,18 @@
-"""Parts of the bring-up on their own: when a run's record is complete, and the
-retried ``~/start`` call."""
+"""Parts of the bring-up on their own: when a run's record is complete, the retried
+``~/start`` call, and the release of its context."""
 
 from __future__ import annotations
 
+import rclpy.experimental
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
 from adaptive_joint_ctrl import conversions
 from adaptive_joint_ctrl.bringup import RunRecord, call_trigger
+from adaptive_joint_ctrl.conversions import JointState
+from adaptive_joint_ctrl.node_diagnostics import release_context
+from adaptive_joint_ctrl.qos import telemetry_qos
+from adaptive_joint_ctrl.testing import new_context, spin_until
 
 PERIOD_NS = 1_000_000
 JOINTS = ("shoulder", "elbow")
@@ -81,3 +86,25 @@ def test_a_call_nobody_answers_gives_none(context, executor):
     executor.add_node(client_node)
     client = client_node.create_client(Trigger, "/nobody/start")
     assert call_trigger(executor, client, attempts=2, attempt_timeout_s=0.1) is None
+
+
+def test_release_context_takes_the_participant_out_of_the_graph(context, executor,
+                                                               domain_id):
+    """What the bring-up does with its collector's context when a run ends: after
+    ``release_context`` the node leaves the graph. A context only shut down keeps its
+    participant, whose readers slowed every later run in the same process to ~1000
+    steps/s (docs/performance.md)."""
+    watcher = Node("graph_watcher", context=context)
+    executor.add_node(watcher)
+    ended = new_context(domain_id)
+    ended_executor = rclpy.experimental.EventsExecutor(context=ended)
+    target = Node("finished_run_collector", context=ended)
+    target.create_subscription(JointState, "/joint_states", lambda _m: None, telemetry_qos())
+    ended_executor.add_node(target)
+
+    def seen() -> bool:
+        return "finished_run_collector" in watcher.get_node_names()
+
+    assert spin_until(executor, seen, 30.0), "the watcher never saw the node"
+    release_context(ended, ended_executor, [target])
+    assert spin_until(executor, lambda: not seen(), 30.0), "the node stayed in the graph"
