@@ -79,6 +79,7 @@ def empty_timer_cpu_us(period_s: float = 0.001) -> tuple[float, float]:
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)
+        context.destroy()
     return rate, per_tick
 
 
@@ -120,6 +121,7 @@ def smallest_loop(n_echoes: int, period_s: float | None) -> dict[str, float]:
     from ros_bare_transport import wait_for_graph  # this script's folder is on the path
     from sensor_msgs.msg import JointState
 
+    from adaptive_joint_ctrl.node_diagnostics import release_context
     from adaptive_joint_ctrl.qos import control_input_qos, telemetry_qos
 
     names = [f"echo{i}" for i in range(n_echoes)]
@@ -129,8 +131,10 @@ def smallest_loop(n_echoes: int, period_s: float | None) -> dict[str, float]:
     hops, round_trips = [], []
     sent = {"k": 0, "at": 0.0, "misses": 0}
     answered: set[str] = set()
+    executor, nodes = None, []
     try:
         node = rclpy.create_node("smallest_loop", context=context)
+        nodes.append(node)
         pubs = [node.create_publisher(JointState, f"/{n}/ping", telemetry_qos())
                 for n in names]
         ping = JointState(name=["ping"])
@@ -171,7 +175,8 @@ def smallest_loop(n_echoes: int, period_s: float | None) -> dict[str, float]:
             executor.spin_once(timeout_sec=0.5)
         wall = time.monotonic() - start
     finally:
-        rclpy.try_shutdown(context=context)
+        # With its participant: left alive, its readers would take the next loop's samples.
+        release_context(context, executor, nodes)
         for echo in echoes:
             echo.terminate()
             echo.wait(timeout=10)
