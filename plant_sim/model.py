@@ -300,10 +300,7 @@ class Puma560TwoLink:
 
         def step(x: Sequence[float], u: Sequence[float], period: float,
                  substeps: int) -> Vector:
-            if substeps < 1:
-                raise ValueError(f"substeps must be >= 1, got {substeps}")
-            if not period > 0.0:
-                raise ValueError(f"period must be > 0 s, got {period}")
+            _check_period(period, substeps)
             return held_step(constants, x, u, period, substeps)
 
         return step
@@ -315,10 +312,7 @@ class Puma560TwoLink:
 
         def step(x: Sequence[float], u: Sequence[float], period: float,
                  substeps: int) -> Vector:
-            if substeps < 1:
-                raise ValueError(f"substeps must be >= 1, got {substeps}")
-            if not period > 0.0:
-                raise ValueError(f"period must be > 0 s, got {period}")
+            _check_period(period, substeps)
             h = period / substeps
             half = 0.5 * h
             sixth = h / 6.0
@@ -367,6 +361,14 @@ class Puma560TwoLink:
         """Kinetic energy 0.5 qd^T M(q) qd, J."""
         (m11, m12), (_, m22) = self.mass_matrix(q, conditions)
         return 0.5 * (m11 * qd[0] ** 2 + 2.0 * m12 * qd[0] * qd[1] + m22 * qd[1] ** 2)
+
+
+def _check_period(period: float, substeps: int) -> None:
+    """What ``integrate_held`` refuses, with its messages."""
+    if substeps < 1:
+        raise ValueError(f"substeps must be >= 1, got {substeps}")
+    if not period > 0.0:
+        raise ValueError(f"period must be > 0 s, got {period}")
 
 
 def _acceleration_function(p: Puma560Params) -> Callable[..., Vector]:
