@@ -180,7 +180,7 @@ static PyMethodDef methods[] = {
 static struct PyModuleDef module = {
     PyModuleDef_HEAD_INIT, "_puma_rk4",
     "The two-link PUMA 560's held RK4 period, compiled (see plant_sim/model.py).", -1,
-    methods,
+    methods, NULL, NULL, NULL, NULL,
 };
 
 PyMODINIT_FUNC PyInit__puma_rk4(void) { return PyModule_Create(&module); }
