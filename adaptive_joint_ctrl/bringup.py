@@ -46,6 +46,10 @@ from adaptive_joint_ctrl.ros_params import (
 )
 
 GAIN_FIELDS = ("r", "k_i", "k_p", "k_d", "k_f")
+# The plant's wait, at the end of a run, for its readers to acknowledge every
+# /joint_states: a recorder that fell behind has its missing samples resent in it
+# (docs/ros_interface.md). It returns as soon as they are acknowledged.
+FINISH_ACK_TIMEOUT_S = 10.0
 STOP_WAIT_S = 5.0
 KILL_WAIT_S = 2.0
 
@@ -314,7 +318,8 @@ def system_commands(scenario: Scenario, params_file: Path, timing_mode: str,
     commands.append((PLANT_NODE, node_command(
         executable("plant_sim"), PLANT_NODE, params_file,
         ["-p", f"timing_mode:={timing_mode}", "-p", "autostart:=false",
-         "-p", f"extra_subscribers:={extra_subscribers}"])))
+         "-p", f"extra_subscribers:={extra_subscribers}",
+         "-p", f"ack_timeout:={FINISH_ACK_TIMEOUT_S}"])))
     return commands
 
 
