@@ -569,12 +569,12 @@ def read_run(bag_path: str | os.PathLike[str], scenario: str | None = None
     times = step_times_s(stamps)
     return SimulationResult(scenario=named or path.name, joint_names=names, t=times,
                             event_times=event_times_of(named) if named else [],
-                            diverged_at_s=_diverged_at(messages[DIAGNOSTICS_TOPIC], stamps,
-                                                       times), **columns)
+                            diverged_at_s=_diverged_at(messages[DIAGNOSTICS_TOPIC], stamps),
+                            **columns)
 
 
-def _diverged_at(diagnostics: Sequence[tuple[int, Any]], stamps: Sequence[int],
-                 times: np.ndarray) -> float | None:
+def _diverged_at(diagnostics: Sequence[tuple[int, Any]], stamps: Sequence[int]
+                 ) -> float | None:
     """When the plant declared divergence (its ``/diagnostics`` ``state: diverged`` with
     ``final_step``), in s as the offline runner counts it; None if it did not."""
     for _, msg in diagnostics:
@@ -587,8 +587,7 @@ def _diverged_at(diagnostics: Sequence[tuple[int, Any]], stamps: Sequence[int],
             except ValueError:
                 continue
             if len(stamps) > 1:  # t of step final_step on the rows' own grid
-                period_s = float(times[1] - times[0]) if len(times) > 1 else 0.0
-                return float(final_step * (float(np.round(period_s * 1e9)) / 1e9))
+                return final_step * (int(stamps[1] - stamps[0]) / 1e9)
             return None
     return None
 

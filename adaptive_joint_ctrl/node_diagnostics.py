@@ -326,15 +326,7 @@ def _tear_down(executor: object, node: Node | None) -> None:
     import rclpy
 
     try:
-        if node is not None:
-            for timer in list(node.timers):
-                timer.cancel()  # no timer event in flight while the executor lets go
-        if executor is not None and node is not None:
-            executor.remove_node(node)
-        if executor is not None:
-            executor.shutdown()
-        if node is not None:
-            node.destroy_node()
+        release_nodes(executor, [] if node is None else [node])
         rclpy.try_shutdown()
     except Exception:  # noqa: BLE001 - see below
         if rclpy.ok():
@@ -342,14 +334,12 @@ def _tear_down(executor: object, node: Node | None) -> None:
         # The signal handler's own shutdown raced ours; the context is down either way.
 
 
-def release_context(context: object, executor: object = None,
-                    nodes: Sequence[Node] = ()) -> None:
-    """End a context made in a process that goes on (the bring-up, a test): its nodes,
-    the executor, then the context and its DDS participant.
+def release_nodes(executor: object, nodes: Sequence[Node]) -> None:
+    """Take ``nodes`` off ``executor`` (may be None), shut it down, destroy the nodes.
 
-    ``rclpy.try_shutdown`` alone leaves the participant alive until every node on it is
-    destroyed: its readers stay matched to the next run's publishers in the same domain
-    and slow that run down (docs/performance.md, "A leftover participant").
+    Their timers are cancelled first, so no timer event is in flight while the executor
+    lets go: the EventsExecutor aborts the process if it is destroyed while a node's
+    callbacks are still registered with it.
     """
     for node in nodes:
         for timer in list(node.timers):
@@ -360,5 +350,17 @@ def release_context(context: object, executor: object = None,
         executor.shutdown()
     for node in nodes:
         node.destroy_node()
+
+
+def release_context(context: object, executor: object = None,
+                    nodes: Sequence[Node] = ()) -> None:
+    """End a context made in a process that goes on (the bring-up, a test): its nodes,
+    the executor, then the context and its DDS participant.
+
+    ``rclpy.try_shutdown`` alone leaves the participant alive until every node on it is
+    destroyed: its readers stay matched to the next run's publishers in the same domain
+    and slow that run down (docs/performance.md, "Results after the participant fix").
+    """
+    release_nodes(executor, nodes)
     context.try_shutdown()
     context.destroy()

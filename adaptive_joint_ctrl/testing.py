@@ -24,7 +24,7 @@ from rclpy.context import Context
 from rclpy.parameter import Parameter
 
 from adaptive_joint_ctrl.core.scenario import Scenario
-from adaptive_joint_ctrl.node_diagnostics import release_context
+from adaptive_joint_ctrl.node_diagnostics import release_context, release_nodes
 from adaptive_joint_ctrl.ros_params import (
     PLANT_NODE,
     REFERENCE_NODE,
@@ -143,9 +143,4 @@ def executor(context: Context) -> Iterator[Any]:
     try:
         yield ex
     finally:
-        nodes = list(ex.get_nodes())
-        for node in nodes:
-            ex.remove_node(node)
-        ex.shutdown()
-        for node in nodes:
-            node.destroy_node()
+        release_nodes(ex, list(ex.get_nodes()))

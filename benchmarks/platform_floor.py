@@ -58,10 +58,14 @@ def empty_timer_cpu_us(period_s: float = 0.001) -> tuple[float, float]:
     import rclpy.experimental
     from rclpy.clock import Clock, ClockType
 
+    from adaptive_joint_ctrl.node_diagnostics import release_context
+
     context = rclpy.Context()
     rclpy.init(context=context)
+    executor, nodes = None, []
     try:
         node = rclpy.create_node("platform_floor_timer", context=context)
+        nodes.append(node)
         ticks = [0]
         node.create_timer(period_s, lambda: ticks.__setitem__(0, ticks[0] + 1),
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -74,12 +78,8 @@ def empty_timer_cpu_us(period_s: float = 0.001) -> tuple[float, float]:
         n = ticks[0] - first
         rate = n / (time.monotonic() - start)
         per_tick = 1e6 * (time.process_time() - cpu) / max(1, n)
-        executor.remove_node(node)
-        executor.shutdown()
-        node.destroy_node()
     finally:
-        rclpy.try_shutdown(context=context)
-        context.destroy()
+        release_context(context, executor, nodes)
     return rate, per_tick
 
 

@@ -53,9 +53,9 @@ class PlantStepper:
     def reset(self) -> None:
         self.state = self.initial_state
         self.step_index = 0
-        # (conditions, fused step or None, generic derivative or None), rebuilt when the
+        # (conditions, held step ``f(t, x, u) -> x at the period's end``), rebuilt when the
         # disturbance schedule changes the conditions.
-        self._dynamics_cache: tuple[object, Callable | None, Callable | None] | None = None
+        self._dynamics_cache: tuple[object, Callable] | None = None
 
     @property
     def time_s(self) -> float:
@@ -104,26 +104,26 @@ class PlantStepper:
         t = self.time_s
         actuator, external, saturated = self.applied_torque(efforts, t)
         conditions = self.schedule.conditions_at(t)
-        cache = self._dynamics_cache
-        if cache is None or cache[0] != conditions:
-            fused = getattr(self.model, "held_step_function", None)
-            if fused is not None:
-                cache = (conditions, fused(conditions, self.implementation), None)
-            else:
-                cache = (conditions, None, arm_derivative(self.model, conditions))
-            self._dynamics_cache = cache
+        if self._dynamics_cache is None or self._dynamics_cache[0] != conditions:
+            self._dynamics_cache = (conditions, self._held_step(conditions))
         if extra_torque:
             total = tuple(a + x + d for a, x, d in zip(actuator, extra_torque, external))
         else:
             total = tuple(a + d for a, d in zip(actuator, external))
-        step = cache[1]
-        if step is not None:
-            self.state = step(self.state, total, self.period_s, self.substeps)
-        else:
-            self.state = integrate_held(cache[2], t, self.state, total, self.period_s,
-                                        self.substeps)
+        self.state = self._dynamics_cache[1](t, self.state, total)
         self.step_index += 1
         return actuator, external, saturated
+
+    def _held_step(self, conditions: object) -> Callable:
+        """``step(t, x, u)``: one period from ``t`` with ``u`` held, through the model's
+        fused step where it has one, else ``integrate_held`` on ``arm_derivative``."""
+        fused = getattr(self.model, "held_step_function", None)
+        if fused is not None:
+            step = fused(conditions, self.implementation)
+            return lambda _t, x, u: step(x, u, self.period_s, self.substeps)
+        derivative = arm_derivative(self.model, conditions)
+        return lambda t, x, u: integrate_held(derivative, t, x, u, self.period_s,
+                                              self.substeps)
 
 
 @dataclass
