@@ -31,7 +31,7 @@ from rclpy.node import Node
 from rclpy.task import Future
 from std_srvs.srv import Trigger
 
-from adaptive_joint_ctrl import conversions
+from adaptive_joint_ctrl import conversions, scheduling
 from adaptive_joint_ctrl.bag_io import SCENARIO_KEY
 from adaptive_joint_ctrl.conversions import BadInput, DiagnosticArray, JointState, JointTrajectory
 from adaptive_joint_ctrl.core.scenario import Scenario, load_scenario
@@ -302,24 +302,30 @@ def node_command(exe: str, node_name: str, params_file: Path,
 
 
 def system_commands(scenario: Scenario, params_file: Path, timing_mode: str,
-                    extra_subscribers: int) -> list[tuple[str, list[str]]]:
-    """``(name, command)`` of the reference generator, controllers and plant."""
+                    extra_subscribers: int, realtime_priority: int = 0
+                    ) -> list[tuple[str, list[str]]]:
+    """``(name, command)`` of the reference generator, controllers and plant.
+
+    ``realtime_priority`` (``SCHED_FIFO``, 0 for none) goes to the processes of the loop,
+    the controllers and the plant; the reference generator only latches its horizons.
+    """
     missing = [n for n in ("reference_generator", "joint_controller", "plant_sim")
                if executable(n) is None]
     if missing:
         raise FileNotFoundError(f"executables {missing} are not installed (pip install -e .)")
     commands = [(REFERENCE_NODE, node_command(executable("reference_generator"),
                                               REFERENCE_NODE, params_file))]
+    priority = ["-p", f"realtime_priority:={realtime_priority}"]
     for joint in scenario.joint_names:
         name = controller_node_name(joint)
         commands.append((name, node_command(
             executable("joint_controller"), name, params_file,
-            ["-p", f"extra_subscribers:={extra_subscribers}"])))
+            ["-p", f"extra_subscribers:={extra_subscribers}", *priority])))
     commands.append((PLANT_NODE, node_command(
         executable("plant_sim"), PLANT_NODE, params_file,
         ["-p", f"timing_mode:={timing_mode}", "-p", "autostart:=false",
          "-p", f"extra_subscribers:={extra_subscribers}",
-         "-p", f"ack_timeout:={FINISH_ACK_TIMEOUT_S}"])))
+         "-p", f"ack_timeout:={FINISH_ACK_TIMEOUT_S}", *priority])))
     return commands
 
 
@@ -333,12 +339,24 @@ def recorded_topics(joint_names: Sequence[str]) -> list[str]:
 
 # --- the run -------------------------------------------------------------------------
 
+# Measured: a lockstep sim4_all under SCHED_FIFO ran at 2126 steps/s and its collector,
+# at the default priority, fell so far behind that the telemetry history dropped samples
+# it never read, and the run never completed.
+LOCKSTEP_PRIORITY_REFUSAL = (
+    "a realtime priority is for --timing-mode realtime: in lockstep the loop under "
+    "SCHED_FIFO outruns the collector and the bag recorder, and they lose samples")
+
+
 class BringUp:
-    """One distributed run; ``run`` returns the result or raises ``RuntimeError``."""
+    """One distributed run; ``run`` returns the result or raises ``RuntimeError``.
+
+    ``realtime_priority`` (realtime mode only, else ``ValueError``) is the plant's and the
+    controllers' ``SCHED_FIFO`` priority.
+    """
 
     def __init__(self, scenario: Scenario, out_dir: Path, timing_mode: str = "lockstep",
                  record_bag: bool = True, storage: str = "mcap", timeout_s: float = 300.0,
-                 log=print) -> None:
+                 log=print, realtime_priority: int = 0) -> None:
         self.scenario = scenario
         self.out_dir = Path(out_dir)
         self.timing_mode = timing_mode
@@ -346,6 +364,9 @@ class BringUp:
         self.storage = storage
         self.timeout_s = timeout_s
         self.log = log
+        if realtime_priority and timing_mode != "realtime":
+            raise ValueError(LOCKSTEP_PRIORITY_REFUSAL)
+        self.realtime_priority = realtime_priority
         self.children: list[Child] = []
         self.exit_codes: dict[str, int | None] = {}
         self.record: RunRecord | None = None
@@ -377,7 +398,7 @@ class BringUp:
             self.log("bag_record is not installed: this run is not recorded")
         extra = 1 + (1 if bag_exe else 0)
         for name, command in system_commands(self.scenario, params_file, self.timing_mode,
-                                             extra):
+                                             extra, self.realtime_priority):
             # One at a time, each seen in the graph before the next starts: processes
             # that create their DDS participants at the same instant can race.
             self.children.append(start_child(name, command, self.out_dir / "logs"))
@@ -433,15 +454,23 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
     parser.add_argument("--timeout", type=float, default=300.0,
                         help="wall-time bound of the run, s")
+    parser.add_argument("--realtime-priority", type=int, default=0, metavar="N",
+                        help="SCHED_FIFO priority (1-98) of the plant and controller "
+                        "processes, for --timing-mode realtime (default 0: none)")
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.realtime_priority and args.timing_mode != "realtime":
+        parser.error(LOCKSTEP_PRIORITY_REFUSAL)
+    if not 0 <= args.realtime_priority <= scheduling.MAX_PRIORITY:
+        parser.error(f"--realtime-priority must be 0 to {scheduling.MAX_PRIORITY}")
     overrides = {} if args.duration is None else {"timing.duration_s": args.duration}
     scenario = load_scenario(args.scenario, overrides)
     bringup = BringUp(scenario, args.out, args.timing_mode, not args.no_bag, args.storage,
-                      args.timeout)
+                      args.timeout, realtime_priority=args.realtime_priority)
     started = time.monotonic()
     try:
         result = bringup.run()

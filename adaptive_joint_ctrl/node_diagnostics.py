@@ -19,8 +19,9 @@ from collections.abc import Callable, Mapping, Sequence
 
 from rclpy.node import Node
 
-from adaptive_joint_ctrl import conversions
+from adaptive_joint_ctrl import conversions, scheduling
 from adaptive_joint_ctrl.qos import default_qos
+from adaptive_joint_ctrl.ros_params import RosParam, declare
 
 DIAGNOSTICS_TOPIC = "/diagnostics"
 TEAR_DOWN_LIMIT_S = 5.0
@@ -246,6 +247,7 @@ class NodeDiagnostics:
 def spin_node(build: Callable[[], Node], args: list[str] | None = None) -> int:
     """The body of every node's ``main``: init, build, spin, shut down in ``finally``.
 
+    It declares ``realtime_priority`` on the node (``apply_realtime_priority``).
     A node that refuses its configuration at start-up (``ValueError``) logs why and the
     process exits with status 2; SIGINT and SIGTERM end the spin cleanly (status 0).
     It ends the process itself once the executor existed (see the comment there), so
@@ -269,24 +271,24 @@ def spin_node(build: Callable[[], Node], args: list[str] | None = None) -> int:
                      name="tear_down_watchdog", daemon=True).start()
     try:
         node = build()
+        apply_realtime_priority(node)
         executor = rclpy.experimental.EventsExecutor()
         executor.add_node(node)
         # EventsExecutor.spin() of rclpy 7.1.6 busy-waits without serving timers,
         # services or signals here; a spin_once loop does all three.
         while rclpy.ok():
-            try:
-                executor.spin_once(timeout_sec=0.1)
-            except (KeyboardInterrupt, ExternalShutdownException):
-                raise
-            except Exception:  # noqa: BLE001 - see below
-                if rclpy.ok():
-                    raise
-                break  # a signal shut the context down between the check and the wait
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ValueError as error:
         rclpy.logging.get_logger("startup").fatal(f"refused configuration: {error}")
         status = 2
+    except Exception:  # noqa: BLE001 - see below
+        if rclpy.ok():
+            raise
+        # SIGINT or SIGTERM shut the context down in the middle of an rclpy call (the
+        # start-up's parameter declarations, or between the loop's check and its wait),
+        # which then fails on the invalid context: that is a clean stop.
     finally:
         stopping.set()
         _tear_down(executor, node)
@@ -299,6 +301,32 @@ def spin_node(build: Callable[[], Node], args: list[str] | None = None) -> int:
         sys.stderr.flush()
         os._exit(status)
     return status
+
+
+def realtime_priority_param() -> RosParam:
+    """The ``realtime_priority`` parameter every node process declares."""
+    return RosParam("realtime_priority", 0, "SCHED_FIFO priority of every thread of this "
+                    "process (1 to 98; 0 keeps the default scheduler): for the realtime "
+                    "mode, see docs/performance.md", 0, scheduling.MAX_PRIORITY,
+                    read_only=True)
+
+
+def apply_realtime_priority(node: Node) -> int:
+    """Declare ``realtime_priority`` on ``node`` and apply it to the whole process.
+
+    Returns the priority (0: the default scheduler was kept). Raises ``ValueError`` with
+    the reason when the kernel refuses it: a node asked to run real-time does not start
+    without it.
+    """
+    priority = declare(node, (realtime_priority_param(),))["realtime_priority"]
+    if priority:
+        threads = scheduling.set_fifo_priority(priority)
+        node.get_logger().info(f"SCHED_FIFO priority {priority} on all {threads} threads "
+                               "of this process")
+    diagnostics = getattr(node, "diagnostics", None)
+    if isinstance(diagnostics, NodeDiagnostics):
+        diagnostics.set_value("realtime_priority", priority)
+    return priority
 
 
 def _bound_tear_down(stopping: threading.Event, torn_down: threading.Event,

@@ -25,6 +25,7 @@ from typing import Any
 
 import yaml
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 
 from adaptive_joint_ctrl.core.controllers import (
@@ -111,7 +112,10 @@ def declare(node: Node, params: Iterable[RosParam]) -> dict[str, Any]:
     """
     values = {}
     for param in params:
-        value = node.declare_parameter(param.name, param.default, descriptor(param)).value
+        try:
+            value = node.declare_parameter(param.name, param.default, descriptor(param)).value
+        except ParameterException as error:  # rclpy's own range and type checks
+            raise ValueError(f"parameter {param.name}: {error}") from error
         reason = refusal(param, value)
         if reason:
             raise ValueError(f"parameter {param.name}: {reason}")

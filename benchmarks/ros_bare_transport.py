@@ -7,6 +7,9 @@ Roles, each its own process::
     python benchmarks/ros_bare_transport.py plant-realtime N_TICKS PERIOD_S shoulder elbow
     python benchmarks/ros_bare_transport.py controller JOINT
 
+A leading ``--realtime-priority N`` puts every thread of the role's process under
+``SCHED_FIFO`` at ``N``, as the nodes' ``realtime_priority`` parameter does.
+
 ``plant`` is lockstep: it publishes the next state as soon as every joint answered.
 ``plant-realtime`` publishes on a steady wall-clock timer, as plant_sim's realtime mode,
 and counts a deadline miss when a tick comes before every joint answered the last state.
@@ -27,7 +30,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
-from adaptive_joint_ctrl import conversions
+from adaptive_joint_ctrl import conversions, scheduling
 from adaptive_joint_ctrl.conversions import JointState
 from adaptive_joint_ctrl.core.law import LawOutput
 from adaptive_joint_ctrl.node_diagnostics import LogHistogram
@@ -176,14 +179,20 @@ def run_controller(joint: str) -> None:
 
 
 def main() -> None:
+    args = sys.argv[1:]
+    priority = 0
+    if args[0] == "--realtime-priority":
+        priority, args = int(args[1]), args[2:]
     rclpy.init()
+    if priority:
+        scheduling.set_fifo_priority(priority)  # threads created later inherit it
     try:
-        if sys.argv[1] == "plant":
-            run_plant(int(sys.argv[2]), sys.argv[3:])
-        elif sys.argv[1] == "plant-realtime":
-            run_plant_realtime(int(sys.argv[2]), float(sys.argv[3]), sys.argv[4:])
+        if args[0] == "plant":
+            run_plant(int(args[1]), args[2:])
+        elif args[0] == "plant-realtime":
+            run_plant_realtime(int(args[1]), float(args[2]), args[3:])
         else:
-            run_controller(sys.argv[2])
+            run_controller(args[1])
     except (KeyboardInterrupt, ExternalShutdownException):
         pass  # stopped by the benchmark (SIGINT or SIGTERM)
     finally:

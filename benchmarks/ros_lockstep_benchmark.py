@@ -31,17 +31,20 @@ from adaptive_joint_ctrl.ros_params import write_params_file
 HERE = Path(__file__).resolve().parent
 
 
-def bare_limit(n_steps: int, joints: list[str], period_s: float | None = None
-               ) -> dict[str, float]:
+def bare_limit(n_steps: int, joints: list[str], period_s: float | None = None,
+               realtime_priority: int = 0) -> dict[str, float]:
     """The empty-callback topology's figures (``ros_bare_transport.py``): lockstep, or
-    realtime on a ``period_s`` timer. Keys as printed by its plant."""
-    script = str(HERE / "ros_bare_transport.py")
-    children = [Child(j, subprocess.Popen([sys.executable, script, "controller", j]),
+    realtime on a ``period_s`` timer, under ``SCHED_FIFO`` if ``realtime_priority``.
+    Keys as printed by its plant."""
+    script = [sys.executable, str(HERE / "ros_bare_transport.py")]
+    if realtime_priority:
+        script += ["--realtime-priority", str(realtime_priority)]
+    children = [Child(j, subprocess.Popen([*script, "controller", j]),
                       Path(os.devnull)) for j in joints]
     role = ["plant", str(n_steps)] if period_s is None else [
         "plant-realtime", str(n_steps), str(period_s)]
     try:
-        out = subprocess.run([sys.executable, script, *role, *joints],
+        out = subprocess.run([*script, *role, *joints],
                              capture_output=True, text=True, timeout=600).stdout
     finally:
         stop_children(children)
@@ -83,11 +86,12 @@ def wait_for_line(log: Path, text: str, timeout_s: float) -> str:
 
 
 def four_processes(name: str, duration: float, mode: str = "lockstep",
-                   period_s: float | None = None, plant_step: str = "auto"
-                   ) -> dict[str, float]:
+                   period_s: float | None = None, plant_step: str = "auto",
+                   realtime_priority: int = 0) -> dict[str, float]:
     """Reference, two controllers and plant alone (no reader other than the controllers:
     the topology of the bare limit): the figures of the plant's closing log line.
-    ``plant_step`` is the plant's RK4 (``auto``, ``compiled`` or ``python``)."""
+    ``plant_step`` is the plant's RK4 (``auto``, ``compiled`` or ``python``);
+    ``realtime_priority`` the controllers' and plant's ``SCHED_FIFO`` priority."""
     overrides = {"timing.duration_s": duration}
     if period_s is not None:
         overrides["timing.control_period_s"] = period_s
@@ -96,7 +100,8 @@ def four_processes(name: str, duration: float, mode: str = "lockstep",
         params = write_params_file(scenario, Path(out) / "params.yaml")
         children = []
         try:
-            for child_name, command in system_commands(scenario, params, mode, 0):
+            for child_name, command in system_commands(scenario, params, mode, 0,
+                                                       realtime_priority):
                 if child_name == "plant_sim":  # the last value of a parameter wins
                     command = [*command, "-p", "autostart:=true", "-p",
                                f"plant_step:={plant_step}"]
@@ -112,11 +117,13 @@ def four_processes(name: str, duration: float, mode: str = "lockstep",
             stop_children(children)
 
 
-def system_run(name: str, duration: float, mode: str) -> dict[str, str]:
+def system_run(name: str, duration: float, mode: str, realtime_priority: int = 0
+               ) -> dict[str, str]:
     scenario = load_scenario(name, {"timing.duration_s": duration})
     with tempfile.TemporaryDirectory() as out:
         bringup = BringUp(scenario, Path(out), timing_mode=mode, record_bag=False,
-                          timeout_s=900.0, log=lambda _m: None)
+                          timeout_s=900.0, log=lambda _m: None,
+                          realtime_priority=realtime_priority)
         bringup.run()
     values = dict(bringup.record.plant_diagnostics)
     for node, diag in bringup.record.node_diagnostics.items():
@@ -185,20 +192,34 @@ def realtime_row(label: str, figures: dict[str, float]) -> str:
             + ("; the run diverged" if figures.get("diverged") else ""))
 
 
+def fifo_permitted(priority: int) -> bool:
+    """Whether a child process may take ``SCHED_FIFO`` at ``priority`` here."""
+    probe = ("import os; os.sched_setscheduler(0, os.SCHED_FIFO, "
+             f"os.sched_param({priority}))")
+    return subprocess.run([sys.executable, "-c", probe], capture_output=True).returncode == 0
+
+
 def realtime_rounds(scenario: str, seconds: float, periods: list[float],
-                    joints: list[str]) -> None:
+                    joints: list[str], priorities: list[int]) -> None:
     for period in periods:
         n_ticks = int(round(seconds / period))
         rate = f"{1 / period:.0f} Hz"
-        print(realtime_row(f"realtime {rate}, bare transport", bare_limit(
-            n_ticks, joints, period)), flush=True)
-        print(realtime_row(f"realtime {rate}, {scenario}, 4 processes", four_processes(
-            scenario, seconds, "realtime", period)), flush=True)
-    rt = system_run(scenario, seconds, "realtime")
-    print(f"realtime 1 kHz {scenario} through the bring-up (+ collector): {rt['steps']} "
-          f"steps, state {rt.get('state')}, deadline misses {rt['deadline_misses']} (rate "
-          f"{rt['deadline_miss_rate']}), latency p50/p99/max {rt['latency_us_p50']}/"
-          f"{rt['latency_us_p99']}/{rt['latency_us_max']} us", flush=True)
+        for priority in priorities:
+            policy = f"SCHED_FIFO {priority}" if priority else "default scheduler"
+            print(realtime_row(f"realtime {rate}, bare transport, {policy}", bare_limit(
+                n_ticks, joints, period, priority)), flush=True)
+            print(realtime_row(f"realtime {rate}, {scenario}, 4 processes, {policy}",
+                               four_processes(scenario, seconds, "realtime", period,
+                                              realtime_priority=priority)), flush=True)
+    for priority in priorities:
+        rt = system_run(scenario, seconds, "realtime", priority)
+        policy = f"SCHED_FIFO {priority}" if priority else "default scheduler"
+        print(f"realtime 1 kHz {scenario} through the bring-up (+ collector), {policy}: "
+              f"{rt['steps']} steps, state {rt.get('state')}, deadline misses "
+              f"{rt['deadline_misses']} (rate {rt['deadline_miss_rate']}), latency "
+              f"p50/p99/max {rt['latency_us_p50']}/{rt['latency_us_p99']}/"
+              f"{rt['latency_us_max']} us; "
+              + "; ".join(f"{k} {v}" for k, v in rt.items() if "compute" in k), flush=True)
 
 
 def main() -> None:
@@ -214,16 +235,28 @@ def main() -> None:
     parser.add_argument("--realtime-scenario", default="sim1_p3")
     parser.add_argument("--lockstep-only", action="store_true",
                         help="only the lockstep rounds (no realtime runs)")
+    parser.add_argument("--realtime-only", action="store_true",
+                        help="only the realtime runs and the controller step outside ROS")
+    parser.add_argument("--realtime-priority", type=int, default=50,
+                        help="SCHED_FIFO priority of the realtime runs repeated under it "
+                        "(0: only the default scheduler); skipped where not permitted")
     args = parser.parse_args()
     os.environ.setdefault("ROS_DOMAIN_ID", "222")
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()}")
     joints = list(load_scenario("sim4_all").joint_names)
-    lockstep_rounds(args.rounds, args.steps, joints)
+    if not args.realtime_only:
+        lockstep_rounds(args.rounds, args.steps, joints)
     if args.lockstep_only:
         return
+    priorities = [0]
+    if args.realtime_priority and fifo_permitted(args.realtime_priority):
+        priorities.append(args.realtime_priority)
+    elif args.realtime_priority:
+        print(f"SCHED_FIFO {args.realtime_priority} is not permitted here: those runs "
+              "are skipped", flush=True)
     realtime_rounds(args.realtime_scenario, args.realtime_s,
-                    [float(p) for p in args.realtime_periods.split(",")], joints)
+                    [float(p) for p in args.realtime_periods.split(",")], joints, priorities)
     p50, p99 = law_compute_us()
     print(f"controller step (lookup + law) outside ROS: p50 {p50:.2f} us, p99 {p99:.2f} us "
           f"(target < 20 us)")

@@ -487,12 +487,13 @@ class PlantSimNode(Node):
     def _finish(self, message: str, diverged: bool = False) -> None:
         self.finished = True
         self._awaiting_ns = None
-        # Readers (a recorder) hold every sample before the end is announced.
-        self._states_pub.wait_for_all_acked(
-            Duration(seconds=self.get_parameter("ack_timeout").value))
+        # The run's figures end at its last step, not after the wait for the readers.
         wall = time.monotonic() - self._started_at
         steps = max(1, self.stepper.step_index)
         cpu_us = 1e6 * (time.process_time() - self._started_cpu) / steps
+        # Readers (a recorder) hold every sample before the end is announced.
+        self._states_pub.wait_for_all_acked(
+            Duration(seconds=self.get_parameter("ack_timeout").value))
         self.diagnostics.set_values({"state": "diverged" if diverged else "finished",
                                      "final_step": self.stepper.step_index,
                                      "run_wall_s": f"{wall:.3f}",

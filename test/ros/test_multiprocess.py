@@ -111,8 +111,10 @@ def test_a_hung_tear_down_is_abandoned_with_the_stacks(domain_id):
 def test_refused_configuration_fails_loudly(domain_id):
     proc = subprocess.run([str(BIN / "joint_controller"), "--ros-args", "-p", "joint:=shoulder",
                            "-p", "p2:=-5.0"], capture_output=True, text=True, timeout=60)
-    assert proc.returncode != 0
-    assert "p2" in proc.stdout + proc.stderr
+    # Status 2 with the reason, not a traceback: rclpy's own range check refuses it.
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert "refused configuration: parameter p2" in proc.stdout + proc.stderr
+    assert "Traceback" not in proc.stdout + proc.stderr
 
 
 @pytest.mark.skipif(executable("bag_record") is None, reason="bag_record not installed")
