@@ -56,6 +56,11 @@ from adaptive_joint_ctrl.bag_io import (
 # Topics every node has and no run needs; recorded only when named explicitly.
 ROS_INTERNAL_TOPICS = frozenset({"/rosout", "/parameter_events"})
 DISCOVERY_PERIOD_S = 0.2
+# Logged once per topic when this reader itself has matched a publisher: discovery
+# matches each side on its own, and a volatile reader drops what a writer sent before
+# the reader knew it, although the writer already counted the reader as matched. A
+# caller that must lose nothing (the bring-up) waits for this line for every topic.
+MATCHED_LINE = "matched {topic}: recording its samples from here on"
 # After a stop signal: close once no message came for this long, or at the latest after
 # the drain limit (a publisher that never stops must not keep the recorder alive).
 DRAIN_QUIET_S = 0.3
@@ -166,6 +171,7 @@ class BagRecorder(Node):
         self._connections: dict[str, Any] = {}
         self._subscriptions_by_topic: dict[str, Any] = {}
         self._skipped: set[str] = set()
+        self._matched: set[str] = set()
         self._lock = threading.Lock()
         self.failure: str | None = None
         self.last_message_wall_s = time.monotonic()
@@ -180,6 +186,12 @@ class BagRecorder(Node):
         """Topics subscribed so far."""
         return tuple(self._connections)
 
+    @property
+    def matched_topics(self) -> frozenset[str]:
+        """Topics whose subscription has matched a publisher on its own side, as of the
+        last discovery pass (each logged once with ``MATCHED_LINE``)."""
+        return frozenset(self._matched)
+
     def is_recording(self, topics: Sequence[str]) -> bool:
         """Whether every one of ``topics`` is subscribed and matched to a publisher."""
         subscriptions = self._subscriptions_by_topic
@@ -193,13 +205,18 @@ class BagRecorder(Node):
         return {t: counts.get(c.id, 0) for t, c in self._connections.items()}
 
     def discover(self) -> None:
-        """Subscribe to every new matching topic the graph shows."""
+        """Subscribe to every new matching topic the graph shows, and log each topic
+        whose subscription has matched a publisher on its own side (``MATCHED_LINE``)."""
         if self._writer is None:
             return
         for topic, types in self.get_topic_names_and_types():
             if topic in self._connections or topic in self._skipped or not self._accept(topic):
                 continue
             self._subscribe(topic, types)
+        for topic, subscription in self._subscriptions_by_topic.items():
+            if topic not in self._matched and subscription.get_publisher_count() >= 1:
+                self._matched.add(topic)
+                self.get_logger().info(MATCHED_LINE.format(topic=topic))
 
     def _subscribe(self, topic: str, types: Sequence[str]) -> None:
         if len(types) != 1:

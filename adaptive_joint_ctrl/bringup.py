@@ -33,6 +33,7 @@ from std_srvs.srv import Trigger
 
 from adaptive_joint_ctrl import conversions, scheduling
 from adaptive_joint_ctrl.bag_io import SCENARIO_KEY
+from adaptive_joint_ctrl.bag_record import MATCHED_LINE
 from adaptive_joint_ctrl.conversions import BadInput, DiagnosticArray, JointState, JointTrajectory
 from adaptive_joint_ctrl.core.scenario import Scenario, load_scenario
 from adaptive_joint_ctrl.core.simulation import SimulationResult
@@ -427,6 +428,16 @@ class BringUp:
         def subscribed() -> bool:
             return all(collector.count_subscribers(t) > before[t] for t in topics)
         self._spin_until(executor, subscribed, 30.0, "bag_record's subscriptions")
+        log = self.children[-1].log_path
+
+        def unmatched() -> list[str]:
+            text = log.read_text(encoding="utf-8", errors="replace")
+            return [t for t in topics if MATCHED_LINE.format(topic=t) not in text]
+        # The publishers see the recorder's readers (above) before the readers may see
+        # them; what is published in between would be lost (bag_record.MATCHED_LINE).
+        self._spin_until(executor, lambda: not unmatched(), 30.0,
+                         "bag_record's readers to match their publishers",
+                         lambda: f"unmatched: {unmatched()}")
 
     def _spin_until(self, executor, condition, timeout_s: float, what: str,
                     detail=lambda: "") -> None:

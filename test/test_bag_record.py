@@ -89,6 +89,9 @@ def record_in_process(context: Context, executor: Any, bag: Path, storage: str) 
     executor.add_node(recorder)
     executor.add_node(publisher)
     assert spin_until(executor, publisher.publishers_matched, 20.0), recorder.recorded_topics
+    # Each side of a topic matches on its own: the recorder says when its readers have.
+    assert spin_until(executor, lambda: recorder.matched_topics == set(COUNTS), 20.0), \
+        recorder.matched_topics
     for k in range(COUNTS["/joint_states"]):
         publisher.states.publish(joint_states(k))
     publisher.reference.publish(trajectory(7))
