@@ -87,3 +87,16 @@ def set_fifo_priority(priority: int, tids: Iterable[int] | None = None,
             raise ValueError(refusal_text(priority, error)) from error
         count += 1
     return count
+
+
+def restore_default_policy() -> int:
+    """Put every thread of this process back under ``SCHED_OTHER`` (the default
+    scheduler), as after ``set_fifo_priority``; returns how many threads were set."""
+    count = 0
+    for tid in thread_ids():
+        try:
+            os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+        except ProcessLookupError:
+            continue
+        count += 1
+    return count

@@ -14,7 +14,9 @@ Prints (no assertions; see docs/performance.md):
   (the next sample once every echo answered): round trips per second and the one-way
   hop time. Realtime (a sample every 1 ms on a steady timer, as plant_sim): the share of
   ticks before every echo answered the last sample, the floor of the realtime plant's
-  deadline-miss rate, and the round-trip latency.
+  deadline-miss rate, and the round-trip latency. The 1 kHz loop with two echoes runs
+  again under ``SCHED_FIFO`` 50 (this process and its echoes) where the kernel allows
+  it: the floor under the nodes' ``realtime_priority``.
 
 Its echo role, started by it: ``platform_floor.py echo NAME``.
 """
@@ -112,9 +114,19 @@ def run_echo(name: str) -> None:
         rclpy.try_shutdown()
 
 
-def smallest_loop(n_echoes: int, period_s: float | None) -> dict[str, float]:
+def smallest_loop(n_echoes: int, period_s: float | None, realtime_priority: int = 0
+                  ) -> dict[str, float]:
     """Figures of the loop with ``n_echoes`` echo processes; lockstep if ``period_s`` is
-    None, else a steady timer of that period. Times in us."""
+    None, else a steady timer of that period. Times in us. With ``realtime_priority``
+    this process runs under ``SCHED_FIFO`` for the loop (its echoes inherit it)."""
+    if realtime_priority:
+        from adaptive_joint_ctrl import scheduling
+
+        scheduling.set_fifo_priority(realtime_priority)
+        try:
+            return smallest_loop(n_echoes, period_s)
+        finally:
+            scheduling.restore_default_policy()
     import rclpy
     import rclpy.experimental
     from rclpy.clock import Clock, ClockType
@@ -212,6 +224,11 @@ def main() -> None:
         label = f"{n_echoes} echo process{'es' if n_echoes > 1 else ''}"
         print_loop(f"lockstep, {label}", smallest_loop(n_echoes, None), False)
         print_loop(f"1 kHz timer, {label}", smallest_loop(n_echoes, 0.001), True)
+    try:
+        print_loop("1 kHz timer, 2 echo processes, SCHED_FIFO 50",
+                   smallest_loop(2, 0.001, realtime_priority=50), True)
+    except ValueError as refused:  # the kernel's refusal, with what grants it
+        print(f"smallest rclpy loop under SCHED_FIFO: skipped ({refused})")
 
 
 if __name__ == "__main__":

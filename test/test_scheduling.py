@@ -81,14 +81,20 @@ count = scheduling.set_fifo_priority(7)
 late = threading.Thread(target=stop.wait)  # created after: inherits the policy
 late.start()
 policies = scheduling.thread_policies()
+restored = scheduling.restore_default_policy()
+after = scheduling.thread_policies()
 stop.set()
-print(count, sorted(set(policies.values())), len(policies))
+print(count, restored, sorted(set(after.values())), sorted(set(policies.values())),
+      len(policies))
 """
 
 
 @pytest.mark.skipif(not fifo_permitted(), reason="SCHED_FIFO is not permitted here")
 def test_the_whole_process_and_its_later_threads_run_under_fifo():
     out = subprocess.run([sys.executable, "-c", SET_IN_A_CHILD], capture_output=True,
-                         text=True, timeout=60, check=True).stdout.split(maxsplit=1)
+                         text=True, timeout=60, check=True).stdout.split(maxsplit=2)
     assert out[0] == "4"  # the main thread and three workers
-    assert out[1].strip() == f"[({os.SCHED_FIFO}, 7)] 5"  # and the later one too
+    assert out[1] == "5"  # restored: the later thread too
+    back, fifo = out[2].strip().split("] [")
+    assert back == f"[({os.SCHED_OTHER}, 0)"
+    assert fifo == f"({os.SCHED_FIFO}, 7)] 5"  # the later thread inherited it
