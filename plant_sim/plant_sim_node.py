@@ -253,9 +253,6 @@ class PlantSimNode(Node):
             if pub.get_subscription_count() < extra]
         return missing
 
-    def graph_ready(self) -> bool:
-        return not self.graph_missing()
-
     def _check_ready(self) -> None:
         if self.started or not self._start_requested:
             return

@@ -103,3 +103,21 @@ def test_the_bringup_refuses_a_priority_in_lockstep(tmp_path, capsys):
     with pytest.raises(SystemExit):
         bringup_main(["sim1_p1", "--realtime-priority", "50", "--out", str(tmp_path)])
     assert LOCKSTEP_PRIORITY_REFUSAL in capsys.readouterr().err
+
+
+@installed
+@pytest.mark.skipif(not fifo_permitted(), reason="SCHED_FIFO is not permitted here")
+def test_a_realtime_bringup_runs_its_loop_under_fifo(domain_id, tmp_path):
+    scenario = load_scenario("sim1_p3", {"timing.duration_s": 0.5})
+    bringup = BringUp(scenario, tmp_path, timing_mode="realtime", record_bag=False,
+                      timeout_s=120.0, log=print, realtime_priority=50)
+    result = bringup.run()
+    assert len(result.t) == scenario.timing.n_steps
+    assert all(code == 0 for code in bringup.exit_codes.values()), bringup.exit_codes
+    record = bringup.record
+    assert record.plant_diagnostics["realtime_priority"] == "50"
+    assert "deadline_misses" in record.plant_diagnostics  # counted, whatever the count
+    priorities = {node: values.get("realtime_priority")
+                  for node, values in record.node_diagnostics.items()}
+    assert priorities["/shoulder_controller"] == priorities["/elbow_controller"] == "50"
+    assert priorities["/reference_generator"] == "0"  # off the loop: default scheduler
