@@ -307,7 +307,7 @@ def realtime_priority_param() -> RosParam:
     """The ``realtime_priority`` parameter every node process declares."""
     return RosParam("realtime_priority", 0, "SCHED_FIFO priority of every thread of this "
                     "process (1 to 98; 0 keeps the default scheduler): for the realtime "
-                    "mode, see docs/performance.md", 0, scheduling.MAX_PRIORITY,
+                    "mode, see docs/ros_interface.md", 0, scheduling.MAX_PRIORITY,
                     read_only=True)
 
 
