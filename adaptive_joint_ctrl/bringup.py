@@ -340,12 +340,12 @@ def recorded_topics(joint_names: Sequence[str]) -> list[str]:
 
 # --- the run -------------------------------------------------------------------------
 
-# Measured: a lockstep sim4_all under SCHED_FIFO ran at 2126 steps/s and its collector,
-# at the default priority, fell so far behind that the telemetry history dropped samples
-# it never read, and the run never completed.
+# Measured: a lockstep sim4_all under SCHED_FIFO ran its 3000 steps at 2126 steps/s,
+# and its collector, at the default priority, never completed its record of the run
+# (which samples it missed, and why, was not pinned down).
 LOCKSTEP_PRIORITY_REFUSAL = (
     "a realtime priority is for --timing-mode realtime: in lockstep the loop under "
-    "SCHED_FIFO outruns the collector and the bag recorder, and they lose samples")
+    "SCHED_FIFO outruns the collector and the bag recorder, and the run did not complete")
 
 
 class BringUp:
