@@ -367,6 +367,8 @@ class BringUp:
         self.log = log
         if realtime_priority and timing_mode != "realtime":
             raise ValueError(LOCKSTEP_PRIORITY_REFUSAL)
+        if not 0 <= realtime_priority <= scheduling.MAX_PRIORITY:
+            raise ValueError(f"--realtime-priority must be 0 to {scheduling.MAX_PRIORITY}")
         self.realtime_priority = realtime_priority
         self.children: list[Child] = []
         self.exit_codes: dict[str, int | None] = {}
@@ -474,14 +476,13 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    if args.realtime_priority and args.timing_mode != "realtime":
-        parser.error(LOCKSTEP_PRIORITY_REFUSAL)
-    if not 0 <= args.realtime_priority <= scheduling.MAX_PRIORITY:
-        parser.error(f"--realtime-priority must be 0 to {scheduling.MAX_PRIORITY}")
     overrides = {} if args.duration is None else {"timing.duration_s": args.duration}
     scenario = load_scenario(args.scenario, overrides)
-    bringup = BringUp(scenario, args.out, args.timing_mode, not args.no_bag, args.storage,
-                      args.timeout, realtime_priority=args.realtime_priority)
+    try:
+        bringup = BringUp(scenario, args.out, args.timing_mode, not args.no_bag,
+                          args.storage, args.timeout, realtime_priority=args.realtime_priority)
+    except ValueError as refused:
+        parser.error(str(refused))
     started = time.monotonic()
     try:
         result = bringup.run()

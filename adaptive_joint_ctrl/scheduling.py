@@ -13,7 +13,10 @@ them), and tests read the result back with ``thread_policies``.
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Iterable
+import subprocess
+import sys
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 # 99 is left to the kernel's own real-time threads (watchdogs, migration), as
@@ -100,3 +103,22 @@ def restore_default_policy() -> int:
             continue
         count += 1
     return count
+
+
+@contextmanager
+def fifo_priority(priority: int) -> Iterator[int]:
+    """This process under ``SCHED_FIFO`` at ``priority`` for the ``with`` block (child
+    processes started in it inherit the policy), then back to the default scheduler.
+    Raises ``ValueError`` as ``set_fifo_priority``; yields the number of threads set."""
+    threads = set_fifo_priority(priority)
+    try:
+        yield threads
+    finally:
+        restore_default_policy()
+
+
+def fifo_permitted(priority: int = 1) -> bool:
+    """Whether a process may take ``SCHED_FIFO`` at ``priority`` here, asked of a child
+    process so that this one never changes policy."""
+    probe = f"import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param({priority}))"
+    return subprocess.run([sys.executable, "-c", probe], capture_output=True).returncode == 0

@@ -30,6 +30,8 @@ import time
 
 import numpy as np
 
+from adaptive_joint_ctrl import scheduling
+
 ROUND_TRIPS = 20000
 TIMER_S = 2.0
 LOOP_SAMPLES = 3000
@@ -114,19 +116,10 @@ def run_echo(name: str) -> None:
         rclpy.try_shutdown()
 
 
-def smallest_loop(n_echoes: int, period_s: float | None, realtime_priority: int = 0
-                  ) -> dict[str, float]:
+def smallest_loop(n_echoes: int, period_s: float | None) -> dict[str, float]:
     """Figures of the loop with ``n_echoes`` echo processes; lockstep if ``period_s`` is
-    None, else a steady timer of that period. Times in us. With ``realtime_priority``
-    this process runs under ``SCHED_FIFO`` for the loop (its echoes inherit it)."""
-    if realtime_priority:
-        from adaptive_joint_ctrl import scheduling
-
-        scheduling.set_fifo_priority(realtime_priority)
-        try:
-            return smallest_loop(n_echoes, period_s)
-        finally:
-            scheduling.restore_default_policy()
+    None, else a steady timer of that period. Times in us. The echoes inherit this
+    process's scheduling policy."""
     import rclpy
     import rclpy.experimental
     from rclpy.clock import Clock, ClockType
@@ -225,8 +218,9 @@ def main() -> None:
         print_loop(f"lockstep, {label}", smallest_loop(n_echoes, None), False)
         print_loop(f"1 kHz timer, {label}", smallest_loop(n_echoes, 0.001), True)
     try:
-        print_loop("1 kHz timer, 2 echo processes, SCHED_FIFO 50",
-                   smallest_loop(2, 0.001, realtime_priority=50), True)
+        with scheduling.fifo_priority(50):
+            fifo_loop = smallest_loop(2, 0.001)
+        print_loop("1 kHz timer, 2 echo processes, SCHED_FIFO 50", fifo_loop, True)
     except ValueError as refused:  # the kernel's refusal, with what grants it
         print(f"smallest rclpy loop under SCHED_FIFO: skipped ({refused})")
 

@@ -20,7 +20,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from adaptive_joint_ctrl import conversions
+from adaptive_joint_ctrl import conversions, scheduling
 from adaptive_joint_ctrl.bringup import BringUp, Child, start_child, stop_children, system_commands
 from adaptive_joint_ctrl.core.law import AdaptiveJointLaw, AdaptiveLawConfig, JointSample
 from adaptive_joint_ctrl.core.reference import CycloidReference
@@ -192,13 +192,6 @@ def realtime_row(label: str, figures: dict[str, float]) -> str:
             + ("; the run diverged" if figures.get("diverged") else ""))
 
 
-def fifo_permitted(priority: int) -> bool:
-    """Whether a child process may take ``SCHED_FIFO`` at ``priority`` here."""
-    probe = ("import os; os.sched_setscheduler(0, os.SCHED_FIFO, "
-             f"os.sched_param({priority}))")
-    return subprocess.run([sys.executable, "-c", probe], capture_output=True).returncode == 0
-
-
 def realtime_rounds(scenario: str, seconds: float, periods: list[float],
                     joints: list[str], priorities: list[int]) -> None:
     for period in periods:
@@ -250,7 +243,7 @@ def main() -> None:
     if args.lockstep_only:
         return
     priorities = [0]
-    if args.realtime_priority and fifo_permitted(args.realtime_priority):
+    if args.realtime_priority and scheduling.fifo_permitted(args.realtime_priority):
         priorities.append(args.realtime_priority)
     elif args.realtime_priority:
         print(f"SCHED_FIFO {args.realtime_priority} is not permitted here: those runs "

@@ -16,11 +16,6 @@ import pytest
 from adaptive_joint_ctrl import scheduling
 
 
-def fifo_permitted() -> bool:
-    probe = "import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))"
-    return subprocess.run([sys.executable, "-c", probe]).returncode == 0
-
-
 def test_thread_ids_list_a_new_thread():
     started, stop = threading.Event(), threading.Event()
     native = []
@@ -89,7 +84,7 @@ print(count, restored, sorted(set(after.values())), sorted(set(policies.values()
 """
 
 
-@pytest.mark.skipif(not fifo_permitted(), reason="SCHED_FIFO is not permitted here")
+@pytest.mark.skipif(not scheduling.fifo_permitted(), reason="SCHED_FIFO is not permitted here")
 def test_the_whole_process_and_its_later_threads_run_under_fifo():
     out = subprocess.run([sys.executable, "-c", SET_IN_A_CHILD], capture_output=True,
                          text=True, timeout=60, check=True).stdout.split(maxsplit=2)

@@ -29,11 +29,6 @@ installed = pytest.mark.skipif(executable("joint_controller") is None,
                                reason="executables not installed (pip install -e .)")
 
 
-def fifo_permitted() -> bool:
-    probe = "import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))"
-    return subprocess.run([sys.executable, "-c", probe]).returncode == 0
-
-
 def controller(context, priority: int | None) -> JointControllerNode:
     values = [Parameter("joint", value="shoulder")]
     if priority is not None:
@@ -71,7 +66,7 @@ def test_a_refusal_by_the_kernel_stops_the_start_up(context, monkeypatch):
 
 
 @installed
-@pytest.mark.skipif(not fifo_permitted(), reason="SCHED_FIFO is not permitted here")
+@pytest.mark.skipif(not scheduling.fifo_permitted(), reason="SCHED_FIFO is not permitted here")
 def test_a_controller_process_runs_every_thread_under_fifo(domain_id):
     proc = subprocess.Popen([str(BIN / "joint_controller"), "--ros-args", "-p",
                              "joint:=shoulder", "-p", "realtime_priority:=10"],
@@ -106,7 +101,7 @@ def test_the_bringup_refuses_a_priority_in_lockstep(tmp_path, capsys):
 
 
 @installed
-@pytest.mark.skipif(not fifo_permitted(), reason="SCHED_FIFO is not permitted here")
+@pytest.mark.skipif(not scheduling.fifo_permitted(), reason="SCHED_FIFO is not permitted here")
 def test_a_realtime_bringup_runs_its_loop_under_fifo(domain_id, tmp_path):
     scenario = load_scenario("sim1_p3", {"timing.duration_s": 0.5})
     bringup = BringUp(scenario, tmp_path, timing_mode="realtime", record_bag=False,
