@@ -32,7 +32,12 @@ from adaptive_joint_ctrl.conversions import BadInput, JointState, JointTrajector
 from adaptive_joint_ctrl.core.computed_torque import ComputedTorqueController, JointGains
 from adaptive_joint_ctrl.core.scenario import disturbance_from_dict
 from adaptive_joint_ctrl.node_diagnostics import NodeDiagnostics, spin_node
-from adaptive_joint_ctrl.qos import control_input_qos, reference_qos, telemetry_qos
+from adaptive_joint_ctrl.qos import (
+    control_input_qos,
+    control_loop_qos,
+    reference_qos,
+    telemetry_qos,
+)
 from adaptive_joint_ctrl.ros_params import RosParam, declare
 from plant_sim.disturbances import DisturbanceSchedule
 from plant_sim.model import PlantConditions, Puma560Params, Puma560TwoLink
@@ -149,7 +154,7 @@ class ComputedTorqueControllerNode(Node):
             # Offered only once every reference is held: a plant that waits for these
             # publishers knows the controller can answer.
             self._effort_pubs = {j: self.create_publisher(JointState, f"/{j}/effort",
-                                                          telemetry_qos())
+                                                          control_loop_qos())
                                  for j in self.joint_names}
 
     def _on_states(self, msg: JointState) -> None:

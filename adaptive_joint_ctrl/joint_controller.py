@@ -27,7 +27,12 @@ from adaptive_joint_ctrl.core.controllers import (
 )
 from adaptive_joint_ctrl.core.law import InertiaEstimate, JointLaw, JointSample
 from adaptive_joint_ctrl.node_diagnostics import LogHistogram, NodeDiagnostics, spin_node
-from adaptive_joint_ctrl.qos import control_input_qos, reference_qos, telemetry_qos
+from adaptive_joint_ctrl.qos import (
+    control_input_qos,
+    control_loop_qos,
+    reference_qos,
+    telemetry_qos,
+)
 from adaptive_joint_ctrl.ros_params import RosParam, declare, law_params, refusal
 
 MISSING_REFERENCE = "missing_reference"
@@ -187,7 +192,7 @@ class JointControllerNode(Node):
             # Offered only once a reference is held: a plant that waits for this
             # publisher to match knows the controller can answer.
             self._effort_pub = self.create_publisher(JointState, f"/{self.joint}/effort",
-                                                     telemetry_qos())
+                                                     control_loop_qos())
 
     def _on_coupled(self, msg: JointState) -> None:
         try:

@@ -9,6 +9,7 @@
 from __future__ import annotations
 
 import faulthandler
+import gc
 import math
 import os
 import signal
@@ -272,6 +273,7 @@ def spin_node(build: Callable[[], Node], args: list[str] | None = None) -> int:
     try:
         node = build()
         apply_realtime_priority(node)
+        freeze_start_up_objects()
         executor = rclpy.experimental.EventsExecutor()
         executor.add_node(node)
         # EventsExecutor.spin() of rclpy 7.1.6 busy-waits without serving timers,
@@ -301,6 +303,19 @@ def spin_node(build: Callable[[], Node], args: list[str] | None = None) -> int:
         sys.stderr.flush()
         os._exit(status)
     return status
+
+
+def freeze_start_up_objects() -> None:
+    """Move every object of the start-up (imports, the node) out of the collector's reach.
+
+    Python's cyclic collector scans its young and middle generations every few hundred
+    allocations. Without this, the first middle-generation collection after start-up still
+    walked the objects the start-up had left there: 0.8 to 1.1 ms in the plant, one missed
+    1 kHz deadline per run, at the same step every time (docs/performance.md). Frozen objects are
+    never scanned again; what the loop allocates later is still collected.
+    """
+    gc.collect()
+    gc.freeze()
 
 
 def realtime_priority_param() -> RosParam:

@@ -3,12 +3,17 @@
 Every publisher is reliable, so the ``ros2 topic echo`` / ``ros2 topic hz`` defaults
 (reliable or best-effort, volatile) match all of them.
 
-- Per-step telemetry (``/<joint>/joint_state``, ``/joint_states``, ``/<joint>/effort``,
-  ``/<joint>/controller_state``, ``/disturbance``, ``/applied_effort``): reliable,
-  volatile, keep-last ``TELEMETRY_DEPTH``. In lockstep the plant never has more than one
-  step in flight to the controllers, so the depth only matters to passive readers (a bag
-  recorder, the bring-up's collector): it lets them fall that many steps behind without a
-  loss. For a slower reader the plant offers back-pressure (``ack_every_steps``, off by
+- The control loop (``/<joint>/joint_state``, ``/<joint>/effort``): reliable, volatile,
+  keep-last ``CONTROL_LOOP_DEPTH`` (10) on the writer. The plant and the controllers only
+  ever need the newest sample; the reason for the small depth is at the constant.
+- Per-step telemetry (``/joint_states``, ``/<joint>/controller_state``, ``/disturbance``,
+  ``/applied_effort``): reliable, volatile, keep-last ``TELEMETRY_DEPTH``. In lockstep the
+  plant never has more than one step in flight to the controllers, so the depth only
+  matters to passive readers (a bag recorder, the bring-up's collector): it lets them fall
+  that many steps behind without a loss. Such a reader of the control-loop topics keeps
+  the same depth in its own history, so its callbacks can lag as far; the writer's 10
+  only bound how far back a sample its transport dropped can be resent. For a slower
+  reader the plant offers back-pressure (``ack_every_steps``, off by
   default): every so many steps it waits, bounded by ``ack_timeout``, until every
   reliable reader has acknowledged ``/joint_states``, so the reader throttles the loop
   instead of losing samples. At the end of a run it always waits once, so a recorder
@@ -29,6 +34,12 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 # 1 s of 1 kHz steps: a reader this far behind the loop still loses nothing. Deeper
 # histories measurably slow every publish (docs/performance.md).
 TELEMETRY_DEPTH = 1000
+# A reliable volatile writer drops samples once every reader acknowledged them, and
+# readers acknowledge when a heartbeat asks, which Fast DDS piggybacks every ~64 KiB
+# sent: ~680 steps of a one-joint JointState, freed in one burst that cost a 1 kHz
+# deadline every 0.68 s at a depth of 1000 (docs/performance.md). The loop needs only the
+# newest sample; 10 keeps each burst short.
+CONTROL_LOOP_DEPTH = 10
 
 
 def _reliable(depth: int, durability: DurabilityPolicy = DurabilityPolicy.VOLATILE
@@ -40,6 +51,12 @@ def _reliable(depth: int, durability: DurabilityPolicy = DurabilityPolicy.VOLATI
 def telemetry_qos() -> QoSProfile:
     """Per-step state, effort and controller-state topics."""
     return _reliable(TELEMETRY_DEPTH)
+
+
+def control_loop_qos() -> QoSProfile:
+    """What the plant and the controllers send each other per step: ``/<joint>/joint_state``
+    and ``/<joint>/effort`` (their writers)."""
+    return _reliable(CONTROL_LOOP_DEPTH)
 
 
 def control_input_qos() -> QoSProfile:
@@ -60,3 +77,4 @@ def clock_qos() -> QoSProfile:
 def default_qos() -> QoSProfile:
     """Diagnostics, external torque, anything a human publishes with ``ros2 topic pub``."""
     return _reliable(10)
+

@@ -93,12 +93,12 @@ def run_echo(name: str) -> None:
     import rclpy.experimental
     from sensor_msgs.msg import JointState
 
-    from adaptive_joint_ctrl.qos import control_input_qos, telemetry_qos
+    from adaptive_joint_ctrl.qos import control_input_qos, control_loop_qos
 
     rclpy.init()
     try:
         node = rclpy.create_node(f"echo_{name}")
-        pub = node.create_publisher(JointState, f"/{name}/pong", telemetry_qos())
+        pub = node.create_publisher(JointState, f"/{name}/pong", control_loop_qos())
         reply = JointState(name=[name])
 
         def on_ping(msg) -> None:
@@ -127,7 +127,7 @@ def smallest_loop(n_echoes: int, period_s: float | None) -> dict[str, float]:
     from sensor_msgs.msg import JointState
 
     from adaptive_joint_ctrl.node_diagnostics import release_context
-    from adaptive_joint_ctrl.qos import control_input_qos, telemetry_qos
+    from adaptive_joint_ctrl.qos import control_input_qos, control_loop_qos
 
     names = [f"echo{i}" for i in range(n_echoes)]
     echoes = [subprocess.Popen([sys.executable, __file__, "echo", n]) for n in names]
@@ -140,7 +140,7 @@ def smallest_loop(n_echoes: int, period_s: float | None) -> dict[str, float]:
     try:
         node = rclpy.create_node("smallest_loop", context=context)
         nodes.append(node)
-        pubs = [node.create_publisher(JointState, f"/{n}/ping", telemetry_qos())
+        pubs = [node.create_publisher(JointState, f"/{n}/ping", control_loop_qos())
                 for n in names]
         ping = JointState(name=["ping"])
 

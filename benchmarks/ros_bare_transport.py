@@ -34,7 +34,12 @@ from adaptive_joint_ctrl import conversions, scheduling
 from adaptive_joint_ctrl.conversions import JointState
 from adaptive_joint_ctrl.core.law import LawOutput
 from adaptive_joint_ctrl.node_diagnostics import LogHistogram
-from adaptive_joint_ctrl.qos import clock_qos, control_input_qos, telemetry_qos
+from adaptive_joint_ctrl.qos import (
+    clock_qos,
+    control_input_qos,
+    control_loop_qos,
+    telemetry_qos,
+)
 
 
 class BarePlant:
@@ -46,7 +51,7 @@ class BarePlant:
         self.step = 0
         self._zeros = [0.0] * len(joints)
         self.joint_pubs = [node.create_publisher(JointState, f"/{j}/joint_state",
-                                                 telemetry_qos()) for j in joints]
+                                                 control_loop_qos()) for j in joints]
         self._states = node.create_publisher(JointState, "/joint_states", telemetry_qos())
         self._clock = node.create_publisher(conversions.Clock, "/clock", clock_qos())
         self._applied = node.create_publisher(JointState, "/applied_effort", telemetry_qos())
@@ -57,17 +62,28 @@ class BarePlant:
         self._disturbance_buffer = conversions.JointStateBuffer(joints, ("effort",))
         self._clock_buffer = conversions.ClockBuffer()
 
-    def publish_state(self) -> None:
+    def publish_inputs(self) -> None:
+        """The controllers' inputs and the clock: what the loop waits on."""
         stamp = self.step * self.period_ns
         for buffer, pub in zip(self._joint_buffers, self.joint_pubs):
             pub.publish(buffer.fill(stamp, (0.0,), (0.0,), (0.0,)))
         self._clock.publish(self._clock_buffer.clock(stamp))
-        self._states.publish(self._states_buffer.fill(stamp, self._zeros, self._zeros,
-                                                      self._zeros))
 
-    def publish_applied(self, stamp: int) -> None:
-        self._applied.publish(self._applied_buffer.fill(stamp, efforts=self._zeros))
-        self._disturbance.publish(self._disturbance_buffer.fill(stamp, efforts=self._zeros))
+    def publish_records(self, state_stamp: int | None, applied_stamp: int | None) -> None:
+        """``/joint_states`` of one step, ``/applied_effort`` and ``/disturbance`` of
+        another (either None: not this time)."""
+        if state_stamp is not None:
+            self._states.publish(self._states_buffer.fill(state_stamp, self._zeros,
+                                                          self._zeros, self._zeros))
+        if applied_stamp is not None:
+            self._applied.publish(self._applied_buffer.fill(applied_stamp,
+                                                            efforts=self._zeros))
+            self._disturbance.publish(self._disturbance_buffer.fill(applied_stamp,
+                                                                    efforts=self._zeros))
+
+    def publish_state(self) -> None:
+        self.publish_inputs()
+        self.publish_records(self.step * self.period_ns, None)
 
 
 def subscribe_efforts(node: Node, joints: list[str], on_effort: Callable) -> list:
@@ -99,7 +115,7 @@ def run_plant(n_steps: int, joints: list[str]) -> None:
         plant.step += 1
         if plant.step < n_steps:
             plant.publish_state()
-        plant.publish_applied(stamp)
+        plant.publish_records(None, stamp)
 
     subs = subscribe_efforts(node, joints, on_effort)
     executor = rclpy.experimental.EventsExecutor()
@@ -120,6 +136,14 @@ def run_plant_realtime(n_ticks: int, period_s: float, joints: list[str]) -> None
     latency = LogHistogram()
     misses = [0]
     published_at = [0.0]
+    # As plant_sim: a tick publishes the inputs only, the step's records follow once its
+    # efforts are in (or after the next tick's inputs).
+    held: list[int] = []
+
+    def publish_held() -> None:
+        while held:
+            stamp = held.pop(0)
+            plant.publish_records(stamp, stamp)
 
     def on_tick() -> None:
         if plant.step >= n_ticks:
@@ -128,14 +152,17 @@ def run_plant_realtime(n_ticks: int, period_s: float, joints: list[str]) -> None
             misses[0] += 1
         answered.clear()
         published_at[0] = time.monotonic()
-        plant.publish_state()
-        plant.publish_applied(plant.step * plant.period_ns)
+        plant.publish_inputs()
+        publish_held()
+        held.append(plant.step * plant.period_ns)
         plant.step += 1
 
     def on_effort(joint: str, msg) -> None:
         if conversions.time_to_ns(msg.header.stamp) == (plant.step - 1) * plant.period_ns:
             answered.add(joint)
             latency.add(1e9 * (time.monotonic() - published_at[0]))
+            if len(answered) == len(joints):
+                publish_held()
 
     subs = subscribe_efforts(node, joints, on_effort)
     executor = rclpy.experimental.EventsExecutor()
@@ -159,7 +186,7 @@ def report(steps: int, wall_s: float, cpu_s: float, extra: dict | None = None) -
 
 def run_controller(joint: str) -> None:
     node = rclpy.create_node(f"bare_{joint}_controller")
-    effort = node.create_publisher(JointState, f"/{joint}/effort", telemetry_qos())
+    effort = node.create_publisher(JointState, f"/{joint}/effort", control_loop_qos())
     state = node.create_publisher(JointState, f"/{joint}/controller_state", telemetry_qos())
     out = LawOutput(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False)
     effort_buffer = conversions.EffortBuffer(joint)

@@ -10,7 +10,10 @@ It owns sim time. Each step it publishes the state at ``t_k = k * control_period
   deterministic; a joint that does not answer within ``effort_timeout`` (wall s) gets the
   ``safe_action`` (hold, zero or damping).
 - ``realtime``: a steady wall-clock timer advances it every period with the latest valid
-  effort (zero-order hold); a step without a fresh effort is a deadline miss.
+  effort (zero-order hold); a step without a fresh effort is a deadline miss. A tick
+  publishes only ``/<joint>/joint_state`` and ``/clock`` at once; the step's
+  ``/joint_states``, ``/applied_effort`` and ``/disturbance`` follow once its efforts are
+  in (or after the next tick's states), in the slack of the period.
 
 See docs/ros_interface.md.
 """
@@ -20,7 +23,7 @@ from __future__ import annotations
 import sys
 import time
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import yaml
 from rcl_interfaces.msg import SetParametersResult
@@ -34,7 +37,13 @@ from adaptive_joint_ctrl.conversions import BadInput, JointState
 from adaptive_joint_ctrl.core.scenario import disturbance_from_dict
 from adaptive_joint_ctrl.core.simulation import DIVERGENCE_SPEED_RAD_S, PlantStepper
 from adaptive_joint_ctrl.node_diagnostics import LogHistogram, NodeDiagnostics, spin_node
-from adaptive_joint_ctrl.qos import clock_qos, control_input_qos, default_qos, telemetry_qos
+from adaptive_joint_ctrl.qos import (
+    clock_qos,
+    control_input_qos,
+    control_loop_qos,
+    default_qos,
+    telemetry_qos,
+)
 from adaptive_joint_ctrl.ros_params import RosParam, declare, refusal
 from plant_sim.disturbances import DisturbanceSchedule
 from plant_sim.model import (
@@ -53,6 +62,18 @@ OTHER_KEYS = ("steps", "effort_timeouts", "safe_actions", "deadline_misses", "la
               "saturated", "resets", "external_torques", "state_resends", "repeated_efforts")
 SAFE_ACTIONS = ("hold", "zero", "damping")
 MODELS = ("puma560_2link",)
+
+
+class HeldRecord(NamedTuple):
+    """A record message (``/joint_states``, ``/applied_effort``, ``/disturbance``) to
+    publish later, with the values it carries (rad, rad/s, N m)."""
+
+    publisher: Any
+    buffer: conversions.JointStateBuffer
+    stamp_ns: int
+    positions: Sequence[float] = ()
+    velocities: Sequence[float] = ()
+    efforts: Sequence[float] = ()
 
 
 def base_params() -> tuple[RosParam, ...]:
@@ -199,7 +220,7 @@ class PlantSimNode(Node):
         self._clock_pub = self.create_publisher(conversions.Clock, "/clock", clock_qos())
         self._states_pub = self.create_publisher(JointState, "/joint_states", telemetry_qos())
         self._joint_pubs = [self.create_publisher(JointState, f"/{j}/joint_state",
-                                                  telemetry_qos()) for j in self.joint_names]
+                                                  control_loop_qos()) for j in self.joint_names]
         self._applied_pub = self.create_publisher(JointState, "/applied_effort",
                                                   telemetry_qos())
         self._disturbance_pub = self.create_publisher(JointState, "/disturbance",
@@ -232,6 +253,8 @@ class PlantSimNode(Node):
         self._resent_ns: int | None = None
         self._resent_efforts: dict[str, float] = {}
         self._last_applied = [0.0] * n
+        # Record messages (/joint_states, /applied_effort, /disturbance) not yet published.
+        self._held_records: list[HeldRecord] = []
         self._latest_effort = [0.0] * n
         self._latest_effort_at: list[int | None] = [None] * n
         self._latest_effort_stamp = [-1] * n
@@ -312,6 +335,8 @@ class PlantSimNode(Node):
         self._latency_ns.add(1e9 * (time.monotonic() - self._published_at))
         if not self.realtime:
             self._try_advance()
+        elif len(self._efforts) == len(self.joint_names):
+            self._publish_records(self._take_held_records())
 
     def _wrong_stamp(self, joint: str, stamp_ns: int, effort: float) -> None:
         j = self._joint_index[joint]
@@ -448,19 +473,34 @@ class PlantSimNode(Node):
         self._conflicted = set()
         diverged = self._diverged()
         finished = diverged or (self.n_steps and self.stepper.step_index >= self.n_steps)
+        previous = self._take_held_records()
         if not finished:
             self._publish_state()  # first: it is the loop's critical path
+        self._publish_records(previous)
         self.diagnostics.count("steps")
         if saturated:
             self.diagnostics.count("saturated", saturated)
         total_external = tuple(e + x for e, x in zip(external, self._external_runtime))
-        self._applied_pub.publish(self._applied_buffer.fill(stamp_ns, efforts=applied))
-        self._disturbance_pub.publish(self._disturbance_buffer.fill(
-            stamp_ns, efforts=total_external))
+        self._held_records += [
+            HeldRecord(self._applied_pub, self._applied_buffer, stamp_ns, efforts=applied),
+            HeldRecord(self._disturbance_pub, self._disturbance_buffer, stamp_ns,
+                       efforts=total_external)]
+        if finished or not self.realtime:
+            self._publish_records(self._take_held_records())
         if diverged:
             self._finish(f"diverged at {self.stepper.time_s} s", diverged=True)
         elif finished:
             self._finish(f"finished {self.n_steps} steps")
+
+    def _take_held_records(self) -> list[HeldRecord]:
+        held, self._held_records = self._held_records, []
+        return held
+
+    @staticmethod
+    def _publish_records(records: list[HeldRecord]) -> None:
+        for record in records:
+            record.publisher.publish(record.buffer.fill(
+                record.stamp_ns, record.positions, record.velocities, record.efforts))
 
     def _diverged(self) -> bool:
         return not all(abs(v) < DIVERGENCE_SPEED_RAD_S for v in self.stepper.velocities())
@@ -479,7 +519,10 @@ class PlantSimNode(Node):
         for j, (buffer, pub) in enumerate(zip(self._joint_buffers, self._joint_pubs)):
             pub.publish(buffer.fill(stamp_ns, (q[j],), (qd[j],), (self._last_applied[j],)))
         self._clock_pub.publish(self._clock_buffer.clock(stamp_ns))
-        self._states_pub.publish(self._states_buffer.fill(stamp_ns, q, qd, self._last_applied))
+        self._held_records.append(HeldRecord(self._states_pub, self._states_buffer, stamp_ns,
+                                             q, qd, tuple(self._last_applied)))
+        if not self.realtime:
+            self._publish_records(self._take_held_records())
 
     def _finish(self, message: str, diverged: bool = False) -> None:
         self.finished = True
@@ -522,6 +565,7 @@ class PlantSimNode(Node):
 
     def _on_reset(self, _request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:
+        self._publish_records(self._take_held_records())
         self.stepper.reset()
         self._reset_loop()
         self._external_runtime = [0.0] * len(self.joint_names)

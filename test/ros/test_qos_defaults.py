@@ -44,3 +44,27 @@ def test_cli_default_qos_matches_every_topic(context, executor):
     plant.diagnostics.publish()
     assert spin_until(executor, lambda: all(received[(t, r)] > 0 for t, r in received
                                             if "reference" not in t), 20.0), received
+
+
+def test_control_loop_writers_keep_a_short_history(context):
+    """The loop's writers (/<joint>/joint_state, /<joint>/effort) keep CONTROL_LOOP_DEPTH
+    samples, the record topics TELEMETRY_DEPTH (adaptive_joint_ctrl/qos.py says why)."""
+    from adaptive_joint_ctrl.qos import CONTROL_LOOP_DEPTH, TELEMETRY_DEPTH
+
+    scenario = load_scenario("sim1_p1", {"timing.duration_s": 0.2})
+    nodes = scenario_nodes(scenario, context)
+    plant, controller = nodes["plant_sim"], nodes["shoulder_controller"]
+    controller._on_reference(_reference(scenario))
+    assert CONTROL_LOOP_DEPTH < TELEMETRY_DEPTH
+    for pub in (*plant._joint_pubs, controller._effort_pub):
+        assert pub.qos_profile.depth == CONTROL_LOOP_DEPTH, pub.topic_name
+    for pub in (plant._states_pub, plant._applied_pub, plant._disturbance_pub,
+                controller._state_pub):
+        assert pub.qos_profile.depth == TELEMETRY_DEPTH, pub.topic_name
+
+
+def _reference(scenario):
+    from adaptive_joint_ctrl.conversions import ReferenceSample, reference_msg
+
+    return reference_msg("shoulder", 0, [0, scenario.timing.control_period_ns],
+                         [ReferenceSample(0.0, 0.0, 0.0)] * 2)

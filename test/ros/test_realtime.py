@@ -76,3 +76,77 @@ def test_realtime_applies_each_fresh_effort_over_its_own_step(context, executor)
         offline = simulate(scenario)
         assert_allclose(online.theta, offline.theta, rtol=0, atol=1e-9)
         assert_allclose(online.effort, offline.effort, rtol=1e-9, atol=1e-9)
+
+
+class _PublishLog:
+    """Stands in for a publisher: logs ``(topic, stamp_ns)`` of each message."""
+
+    def __init__(self, topic: str, log: list[tuple[str, int]]) -> None:
+        self.topic_name = topic
+        self._log = log
+
+    def publish(self, msg) -> None:
+        stamp = msg.clock if hasattr(msg, "clock") else msg.header.stamp
+        self._log.append((self.topic_name, conversions.time_to_ns(stamp)))
+
+    def get_subscription_count(self) -> int:
+        return 1
+
+
+def test_realtime_tick_publishes_the_inputs_and_holds_the_records(context):
+    """A realtime tick publishes only the controllers' inputs and /clock; the step's
+    /joint_states, /applied_effort and /disturbance follow once every effort answering it
+    is in, or after the next tick's inputs when one never comes (the loop's critical
+    window carries nothing else). Driven by hand: no timer runs without an executor."""
+    from plant_sim.plant_sim_node import PlantSimNode
+
+    scenario = load_scenario("sim1_p1", {"timing.duration_s": 1.0})
+    nodes = scenario_nodes(scenario, context, {PLANT_NODE: {"timing_mode": "realtime"}})
+    plant = nodes[PLANT_NODE]
+    assert isinstance(plant, PlantSimNode)
+    log: list[tuple[str, int]] = []
+    plant._joint_pubs = [_PublishLog(f"/{j}/joint_state", log) for j in scenario.joint_names]
+    for attr, topic in (("_clock_pub", "/clock"), ("_states_pub", "/joint_states"),
+                        ("_applied_pub", "/applied_effort"),
+                        ("_disturbance_pub", "/disturbance")):
+        setattr(plant, attr, _PublishLog(topic, log))
+    plant.graph_missing = lambda: []
+    plant._start_requested = True
+    period = scenario.timing.control_period_ns
+    inputs = ["/shoulder/joint_state", "/elbow/joint_state", "/clock"]
+
+    def drain() -> list[str]:
+        topics = [t for t, _ in log]
+        log.clear()
+        return topics
+
+    plant._check_ready()
+    assert drain() == inputs
+    plant._on_effort("shoulder", conversions.effort_msg(0, "shoulder", 1.0))
+    assert drain() == []  # the elbow has not answered: /joint_states is still held
+    plant._on_effort("elbow", conversions.effort_msg(0, "elbow", 2.0))
+    assert log == [("/joint_states", 0)]
+    log.clear()
+    plant._on_tick()  # both fresh: step 0 applied, the state at t_1 out
+    assert drain() == inputs
+    plant._on_tick()  # a miss: what step 0 applied and the state at t_1 go out only now
+    assert log == [("/shoulder/joint_state", 2 * period), ("/elbow/joint_state", 2 * period),
+                   ("/clock", 2 * period), ("/joint_states", period),
+                   ("/applied_effort", 0), ("/disturbance", 0)]
+    assert plant.diagnostics.counters["deadline_misses"] == 1
+
+
+def test_start_up_objects_are_frozen_out_of_the_collector():
+    """spin_node freezes what the start-up built, so no later collection scans it."""
+    import gc
+
+    from adaptive_joint_ctrl.node_diagnostics import freeze_start_up_objects
+
+    built_at_start_up = [[] for _ in range(100)]
+    try:
+        freeze_start_up_objects()
+        assert gc.get_freeze_count() >= len(built_at_start_up)
+        assert not any(built_at_start_up[0] is obj for obj in gc.get_objects())
+    finally:
+        gc.unfreeze()
+    assert any(built_at_start_up[0] is obj for obj in gc.get_objects())
