@@ -51,6 +51,9 @@ GAIN_FIELDS = ("r", "k_i", "k_p", "k_d", "k_f")
 # /joint_states: a recorder that fell behind has its missing samples resent in it
 # (docs/ros_interface.md). It returns as soon as they are acknowledged.
 FINISH_ACK_TIMEOUT_S = 10.0
+# After the plant has reported the end (which it does once its readers acknowledged
+# everything): the time a collector that fell behind has to take what its history holds.
+RECORD_GRACE_S = 30.0
 STOP_WAIT_S = 5.0
 KILL_WAIT_S = 2.0
 
@@ -81,17 +84,24 @@ class RunRecord:
         own, and a controller state for every joint and step but those the plant went
         through without an answer (its ``safe_actions`` in lockstep, ``deadline_misses``
         in realtime: a state lost while discovery completed is never answered)."""
+        return not self.missing(period_ns)
+
+    def missing(self, period_ns: int) -> str:
+        """What ``complete`` still waits for, in words; empty once complete."""
         if self.plant_state not in ("finished", "diverged"):
-            return False
+            return "the plant's report of the end of the run"
         stamps = [k * period_ns for k in range(self.plant_final_step)]
-        if not all(s in self.states and s in self.applied and s in self.disturbance
-                   for s in stamps):
-            return False
-        unanswered = sum(s not in self.controller[j] for j in self.joint_names
-                         for s in stamps)
+        gaps = {topic: [s for s in stamps if s not in record] for topic, record in (
+            ("/joint_states", self.states), ("/applied_effort", self.applied),
+            ("/disturbance", self.disturbance))}
+        unanswered = {j: [s for s in stamps if s not in self.controller[j]]
+                      for j in self.joint_names}
         bridged = sum(int(self.plant_diagnostics.get(key, "0"))
                       for key in ("safe_actions", "deadline_misses"))
-        return unanswered <= bridged
+        if sum(map(len, unanswered.values())) > bridged:
+            gaps.update({f"/{j}/controller_state": v for j, v in unanswered.items()})
+        return "; ".join(f"{len(v)} of {len(stamps)} steps on {topic} (first at "
+                         f"{v[0] / 1e9:.3f} s)" for topic, v in gaps.items() if v)
 
 
 def result_from_record(record: RunRecord, scenario: Scenario) -> SimulationResult:
@@ -134,10 +144,16 @@ class RunCollector(Node):
 
     ``done`` completes when the plant has reported the end of the run and every step's
     messages have arrived.
+
+    ``n_steps`` (the run's steps, if known) sizes the per-step subscriptions' history: a
+    collector that falls behind then loses nothing, however far. It keeps every sample
+    in its record anyway. That matters in realtime under ``SCHED_FIFO``, where the loop's
+    processes always run first: there the collector fell more than the telemetry depth
+    (1 s) behind and lost hundreds of steps of every topic in 4 runs of 5.
     """
 
     def __init__(self, joint_names: Sequence[str], period_ns: int,
-                 plant_node: str = PLANT_NODE, **kwargs: Any) -> None:
+                 plant_node: str = PLANT_NODE, n_steps: int = 0, **kwargs: Any) -> None:
         super().__init__("run_collector", **kwargs)
         self.record = RunRecord(tuple(joint_names))
         self.period_ns = period_ns
@@ -145,6 +161,7 @@ class RunCollector(Node):
         self._plant_name = plant_node
         self.bad_messages = 0
         qos = telemetry_qos()
+        qos.depth = max(qos.depth, n_steps + 1)
         self.subs = [
             self.create_subscription(JointState, "/joint_states", self._on_states, qos),
             self.create_subscription(JointState, "/applied_effort",
@@ -382,7 +399,8 @@ class BringUp:
         executor, nodes = None, []
         try:
             collector = RunCollector(self.scenario.joint_names,
-                                     self.scenario.timing.control_period_ns, context=context)
+                                     self.scenario.timing.control_period_ns,
+                                     n_steps=self.scenario.timing.n_steps, context=context)
             nodes.append(collector)
             executor = rclpy.experimental.EventsExecutor(context=context)
             executor.add_node(collector)
@@ -415,7 +433,12 @@ class BringUp:
                          "the plant's ~/start service")
         if call_trigger(executor, collector.start_client, attempts=5) is None:
             raise RuntimeError("the plant did not answer ~/start (5 calls)")
-        self._spin_until(executor, collector.done.done, self.timeout_s, "the end of the run")
+        self._spin_until(executor, lambda: collector.record.plant_state != "",
+                         self.timeout_s, "the plant's report of the end of the run")
+        self._spin_until(executor, collector.done.done, RECORD_GRACE_S,
+                         "the rest of the run's messages after its end",
+                         lambda: f"(missing: {collector.record.missing(collector.period_ns)}; "
+                                 f"{collector.bad_messages} messages rejected)")
 
     def _start_recorder(self, executor, collector: RunCollector, bag_exe: str) -> None:
         topics = recorded_topics(self.scenario.joint_names)

@@ -8,7 +8,7 @@ from rclpy.node import Node
 from std_srvs.srv import Trigger
 
 from adaptive_joint_ctrl import conversions
-from adaptive_joint_ctrl.bringup import RunRecord, call_trigger
+from adaptive_joint_ctrl.bringup import RunCollector, RunRecord, call_trigger
 from adaptive_joint_ctrl.conversions import JointState
 from adaptive_joint_ctrl.node_diagnostics import release_context
 from adaptive_joint_ctrl.qos import telemetry_qos
@@ -54,6 +54,31 @@ def test_a_missing_plant_message_keeps_the_record_open():
     record = finished_record(5, 0)
     record.plant_state = ""
     assert not record.complete(PERIOD_NS)
+
+
+def test_an_open_record_says_what_it_misses():
+    assert finished_record(5, 0).missing(PERIOD_NS) == ""
+    record = finished_record(5, 0)
+    record.plant_state = ""
+    assert record.missing(PERIOD_NS) == "the plant's report of the end of the run"
+    record = finished_record(5, 0)
+    for k in (3, 4):
+        del record.states[k * PERIOD_NS]
+    del record.controller["elbow"][PERIOD_NS]
+    assert record.missing(PERIOD_NS) == ("2 of 5 steps on /joint_states (first at 0.003 s); "
+                                         "1 of 5 steps on /elbow/controller_state (first at "
+                                         "0.001 s)")
+
+
+def test_the_collector_history_holds_the_whole_run(context):
+    """A collector that falls behind loses nothing, however far (RunCollector)."""
+    collector = RunCollector(JOINTS, PERIOD_NS, n_steps=5000, context=context)
+    per_step = [s for s in collector.subs if s.topic_name != "/diagnostics"
+                and not s.topic_name.endswith("/reference")]
+    assert len(per_step) == 3 + 2 * len(JOINTS)
+    assert {s.qos_profile.depth for s in per_step} == {5001}
+    short = RunCollector(JOINTS, PERIOD_NS, n_steps=10, context=context)
+    assert {s.qos_profile.depth for s in short.subs[:3]} == {telemetry_qos().depth}
 
 
 def test_an_unanswered_call_is_retried(context, executor):
