@@ -357,12 +357,13 @@ def recorded_topics(joint_names: Sequence[str]) -> list[str]:
 
 # --- the run -------------------------------------------------------------------------
 
-# Measured: a lockstep sim4_all under SCHED_FIFO ran its 3000 steps at 2126 steps/s,
-# and its collector, at the default priority, never completed its record of the run
-# (which samples it missed, and why, was not pinned down).
+# Measured: in three lockstep sim4_all runs under SCHED_FIFO the collector, at the default
+# priority, lost 41 to 718 of the 3000 steps of each topic, a different count per topic,
+# although its history holds the whole run (docs/performance.md).
 LOCKSTEP_PRIORITY_REFUSAL = (
     "a realtime priority is for --timing-mode realtime: in lockstep the loop under "
-    "SCHED_FIFO outruns the collector and the bag recorder, and the run did not complete")
+    "SCHED_FIFO leaves the collector and the bag recorder too little CPU, and they lose "
+    "samples")
 
 
 class BringUp:

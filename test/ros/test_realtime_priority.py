@@ -93,7 +93,7 @@ def test_a_priority_out_of_range_stops_the_node_at_start_up(domain_id):
 
 
 def test_the_bringup_refuses_a_priority_in_lockstep(tmp_path, capsys):
-    with pytest.raises(ValueError, match="outruns the collector"):
+    with pytest.raises(ValueError, match="too little CPU"):
         BringUp(load_scenario("sim1_p1"), tmp_path, realtime_priority=50)
     with pytest.raises(SystemExit):
         bringup_main(["sim1_p1", "--realtime-priority", "50", "--out", str(tmp_path)])
