@@ -34,11 +34,11 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 # 1 s of 1 kHz steps: a reader this far behind the loop still loses nothing. Deeper
 # histories measurably slow every publish (docs/performance.md).
 TELEMETRY_DEPTH = 1000
-# A reliable volatile writer drops samples once every reader acknowledged them, and
-# readers acknowledge when a heartbeat asks, which Fast DDS piggybacks every ~64 KiB
-# sent: ~680 steps of a one-joint JointState, freed in one burst that cost a 1 kHz
-# deadline every 0.68 s at a depth of 1000 (docs/performance.md). The loop needs only the
-# newest sample; 10 keeps each burst short.
+# Measured: at a depth of 1000 the 1 kHz loop missed a deadline every ~683 steps, at the
+# same steps in every run; at 10 it did not (docs/performance.md). Our reading: a reliable
+# volatile writer frees the samples every reader has acknowledged, readers acknowledge
+# when a heartbeat asks, and Fast DDS piggybacks one after a send buffer's worth of
+# bytes, so ~683 samples were freed at once. The loop needs only the newest sample.
 CONTROL_LOOP_DEPTH = 10
 
 
