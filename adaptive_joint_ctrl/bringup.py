@@ -52,8 +52,9 @@ GAIN_FIELDS = ("r", "k_i", "k_p", "k_d", "k_f")
 # (docs/ros_interface.md). It returns as soon as they are acknowledged.
 FINISH_ACK_TIMEOUT_S = 10.0
 # After the plant has reported the end (which it does once its readers acknowledged
-# everything): the time a collector that fell behind has to take what its history holds.
-RECORD_GRACE_S = 30.0
+# everything), a collector that fell behind takes what its history holds; the bring-up
+# gives up once its record has not grown for this long.
+RECORD_STALL_S = 10.0
 STOP_WAIT_S = 5.0
 KILL_WAIT_S = 2.0
 
@@ -85,6 +86,11 @@ class RunRecord:
         through without an answer (its ``safe_actions`` in lockstep, ``deadline_misses``
         in realtime: a state lost while discovery completed is never answered)."""
         return not self.missing(period_ns)
+
+    def size(self) -> int:
+        """Messages held: it grows while a collector takes what it was sent."""
+        return (len(self.states) + len(self.applied) + len(self.disturbance)
+                + sum(map(len, self.efforts.values())) + sum(map(len, self.controller.values())))
 
     def missing(self, period_ns: int) -> str:
         """What ``complete`` still waits for, in words; empty once complete."""
@@ -436,10 +442,20 @@ class BringUp:
             raise RuntimeError("the plant did not answer ~/start (5 calls)")
         self._spin_until(executor, lambda: collector.record.plant_state != "",
                          self.timeout_s, "the plant's report of the end of the run")
-        self._spin_until(executor, collector.done.done, RECORD_GRACE_S,
-                         "the rest of the run's messages after its end",
-                         lambda: f"(missing: {collector.record.missing(collector.period_ns)}; "
-                                 f"{collector.bad_messages} messages rejected)")
+        self._wait_for_record(executor, collector)
+
+    def _wait_for_record(self, executor, collector: RunCollector) -> None:
+        """Spin until the record is complete, or fail once it stopped growing."""
+        size, grew_at = -1, time.monotonic()
+        while not collector.done.done():
+            if collector.record.size() != size:
+                size, grew_at = collector.record.size(), time.monotonic()
+            elif time.monotonic() - grew_at > RECORD_STALL_S:
+                raise RuntimeError(
+                    f"the run's record stopped growing {RECORD_STALL_S} s before it was "
+                    f"complete (missing: {collector.record.missing(collector.period_ns)}; "
+                    f"{collector.bad_messages} messages rejected)")
+            executor.spin_once(timeout_sec=0.05)
 
     def _start_recorder(self, executor, collector: RunCollector, bag_exe: str) -> None:
         topics = recorded_topics(self.scenario.joint_names)

@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import time
+
 import rclpy.experimental
 from rclpy.node import Node
 from std_srvs.srv import Trigger
@@ -133,3 +135,36 @@ def test_release_context_takes_the_participant_out_of_the_graph(context, executo
     assert spin_until(executor, seen, 30.0), "the watcher never saw the node"
     release_context(ended, ended_executor, [target])
     assert spin_until(executor, lambda: not seen(), 30.0), "the node stayed in the graph"
+
+
+def test_a_record_counts_what_it_holds():
+    record = finished_record(4, 0)
+    assert record.size() == 4 * (3 + len(JOINTS))
+    record.efforts["elbow"][0] = 1.0
+    assert record.size() == 4 * (3 + len(JOINTS)) + 1
+
+
+def test_the_bring_up_gives_up_on_a_record_that_stopped_growing(tmp_path, monkeypatch):
+    """Bounded: once the plant has reported the end, a record that no longer grows ends
+    the wait with what it misses, not the whole run's timeout."""
+    from types import SimpleNamespace
+
+    import pytest
+    from rclpy.task import Future
+
+    from adaptive_joint_ctrl import bringup
+    from adaptive_joint_ctrl.core.scenario import load_scenario
+
+    monkeypatch.setattr(bringup, "RECORD_STALL_S", 0.2)
+    record = finished_record(5, 0)
+    del record.states[2 * PERIOD_NS]
+    collector = SimpleNamespace(done=Future(), record=record, period_ns=PERIOD_NS,
+                                bad_messages=0)
+    runner = bringup.BringUp(load_scenario("sim1_p1"), tmp_path, record_bag=False)
+    give_up_at = time.monotonic() + 10.0
+
+    def spin_once(timeout_sec: float) -> None:
+        assert time.monotonic() < give_up_at, "the wait did not end on its own"
+    idle = SimpleNamespace(spin_once=spin_once)
+    with pytest.raises(RuntimeError, match=r"stopped growing .*1 of 5 steps on /joint_states"):
+        runner._wait_for_record(idle, collector)
