@@ -11,6 +11,7 @@ ROS_DOMAIN_ID (default 222) on localhost.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import re
 import statistics
@@ -19,6 +20,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 from adaptive_joint_ctrl import conversions, scheduling
 from adaptive_joint_ctrl.bringup import BringUp, Child, start_child, stop_children, system_commands
@@ -134,15 +137,26 @@ def system_run(name: str, duration: float, mode: str, realtime_priority: int = 0
     return values
 
 
-def law_compute_us(n_steps: int = 3000, repeats: int = 5) -> tuple[float, float]:
-    """p50 and p99 of one controller step outside ROS: reference lookup plus law."""
+def law_compute_us(n_steps: int = 3000, repeats: int = 5, evict: bool = False
+                   ) -> tuple[float, float]:
+    """p50 and p99 of one controller step outside ROS: reference lookup plus law.
+
+    ``evict`` runs, between steps and untimed, what a loaded node does between two of
+    its steps to the caches: reads 32 MB and runs unrelated Python (a JSON dump). Each
+    step then starts cold, as it does in the node.
+    """
     ref = CycloidReference(-1.5707963267948966, 0.0, 1.0)
     times, samples = horizon(ref, 0.001, n_steps)
     table = conversions.ReferenceHorizon(times, samples)
+    junk = np.ones(4 * 1024 * 1024)
+    other = {str(i): [i, str(i)] for i in range(20000)}
     timings = []
-    for _ in range(repeats):
+    for _ in range(repeats if not evict else 1):
         law = AdaptiveJointLaw(AdaptiveLawConfig())
         for k in range(n_steps):
+            if evict:
+                junk.sum()
+                json.dumps(other)
             start = time.perf_counter_ns()
             r = table.lookup(k * 1_000_000)
             law.compute(JointSample(-1.57 + 1e-4 * k, 0.01, r.position, r.velocity,
@@ -253,6 +267,9 @@ def main() -> None:
     p50, p99 = law_compute_us()
     print(f"controller step (lookup + law) outside ROS: p50 {p50:.2f} us, p99 {p99:.2f} us "
           f"(target < 20 us)")
+    p50, p99 = law_compute_us(n_steps=1500, evict=True)
+    print(f"the same, caches evicted before each step (as in a loaded node): p50 "
+          f"{p50:.2f} us, p99 {p99:.2f} us", flush=True)
 
 
 if __name__ == "__main__":
