@@ -481,16 +481,26 @@ class PlantSimNode(Node):
         if saturated:
             self.diagnostics.count("saturated", saturated)
         total_external = tuple(e + x for e, x in zip(external, self._external_runtime))
-        self._held_records += [
-            HeldRecord(self._applied_pub, self._applied_buffer, stamp_ns, efforts=applied),
-            HeldRecord(self._disturbance_pub, self._disturbance_buffer, stamp_ns,
-                       efforts=total_external)]
-        if finished or not self.realtime:
+        self._record(self._applied_pub, self._applied_buffer, stamp_ns, efforts=applied)
+        self._record(self._disturbance_pub, self._disturbance_buffer, stamp_ns,
+                     efforts=total_external)
+        if finished:
             self._publish_records(self._take_held_records())
         if diverged:
             self._finish(f"diverged at {self.stepper.time_s} s", diverged=True)
         elif finished:
             self._finish(f"finished {self.n_steps} steps")
+
+    def _record(self, publisher: Any, buffer: conversions.JointStateBuffer, stamp_ns: int,
+                positions: Sequence[float] = (), velocities: Sequence[float] = (),
+                efforts: Sequence[float] = ()) -> None:
+        """A record message: published now in lockstep, held in realtime (the module
+        docstring says until when)."""
+        if self.realtime:
+            self._held_records.append(HeldRecord(publisher, buffer, stamp_ns, positions,
+                                                 velocities, efforts))
+        else:
+            publisher.publish(buffer.fill(stamp_ns, positions, velocities, efforts))
 
     def _take_held_records(self) -> list[HeldRecord]:
         held, self._held_records = self._held_records, []
@@ -519,10 +529,8 @@ class PlantSimNode(Node):
         for j, (buffer, pub) in enumerate(zip(self._joint_buffers, self._joint_pubs)):
             pub.publish(buffer.fill(stamp_ns, (q[j],), (qd[j],), (self._last_applied[j],)))
         self._clock_pub.publish(self._clock_buffer.clock(stamp_ns))
-        self._held_records.append(HeldRecord(self._states_pub, self._states_buffer, stamp_ns,
-                                             q, qd, tuple(self._last_applied)))
-        if not self.realtime:
-            self._publish_records(self._take_held_records())
+        self._record(self._states_pub, self._states_buffer, stamp_ns, q, qd,
+                     tuple(self._last_applied))
 
     def _finish(self, message: str, diverged: bool = False) -> None:
         self.finished = True
