@@ -4,14 +4,14 @@ Every publisher is reliable, so the ``ros2 topic echo`` / ``ros2 topic hz`` defa
 (reliable or best-effort, volatile) match all of them.
 
 - The control loop (``/<joint>/joint_state``, ``/<joint>/effort``): reliable, volatile,
-  keep-last ``CONTROL_LOOP_DEPTH`` (10) on the writer. The plant and the controllers only
+  keep-last ``CONTROL_LOOP_DEPTH`` (100) on the writer. The plant and the controllers only
   ever need the newest sample; the reason for the small depth is at the constant.
 - Per-step telemetry (``/joint_states``, ``/<joint>/controller_state``, ``/disturbance``,
   ``/applied_effort``): reliable, volatile, keep-last ``TELEMETRY_DEPTH``. In lockstep the
   plant never has more than one step in flight to the controllers, so the depth only
   matters to passive readers (a bag recorder, the bring-up's collector): it lets them fall
   that many steps behind without a loss. Such a reader of the control-loop topics keeps
-  the same depth in its own history, so its callbacks can lag as far; the writer's 10
+  the same depth in its own history, so its callbacks can lag as far; the writer's 100
   only bound how far back a sample its transport dropped can be resent. For a slower
   reader the plant offers back-pressure (``ack_every_steps``, off by
   default): every so many steps it waits, bounded by ``ack_timeout``, until every
@@ -35,11 +35,12 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 # histories measurably slow every publish (docs/performance.md).
 TELEMETRY_DEPTH = 1000
 # Measured: at a depth of 1000 the 1 kHz loop missed a deadline every ~683 steps, at the
-# same steps in every run; at 10 it did not (docs/performance.md). Our reading: a reliable
-# volatile writer frees the samples every reader has acknowledged, readers acknowledge
-# when a heartbeat asks, and Fast DDS piggybacks one after a send buffer's worth of
-# bytes, so ~683 samples were freed at once. The loop needs only the newest sample.
-CONTROL_LOOP_DEPTH = 10
+# same steps in every run; at 10 and at 100 it did not (docs/performance.md). Our reading:
+# a reliable volatile writer frees the samples every reader has acknowledged, readers
+# acknowledge when a heartbeat asks, and Fast DDS piggybacks one after a send buffer's
+# worth of bytes, so ~683 samples were freed at once. The loop needs only the newest
+# sample; 100 rather than 10 lets a starved recorder have 100 ms of samples resent.
+CONTROL_LOOP_DEPTH = 100
 
 
 def _reliable(depth: int, durability: DurabilityPolicy = DurabilityPolicy.VOLATILE
