@@ -45,7 +45,13 @@ def test_bringup_bag_holds_one_joint_states_per_step(tmp_path: Path) -> None:
     assert [stamp_ns(m) for _, m in messages["/joint_states"]] == [
         k * period for k in range(n_steps)]
     for topic in ("/shoulder/effort", "/elbow/effort"):
-        assert len(messages[topic]) == n_steps, topic
+        # One answer per step; the only extra one is a repeat of the same answer, when the
+        # plant republished a state another controller had not answered yet.
+        answers: dict[int, list[float]] = {}
+        for _, msg in messages[topic]:
+            answers.setdefault(stamp_ns(msg), []).append(float(msg.effort[0]))
+        assert sorted(answers) == [k * period for k in range(n_steps)], topic
+        assert all(len(set(values)) == 1 for values in answers.values()), topic
     analysis = tmp_path / "analysis"
     analyzed = subprocess.run(
         [sys.executable, "-m", "adaptive_joint_ctrl.bag_analyze", str(bag), "--out",
