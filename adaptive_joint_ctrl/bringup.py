@@ -398,8 +398,19 @@ class BringUp:
         self.exit_codes: dict[str, int | None] = {}
         self.record: RunRecord | None = None
 
+    def scheduling_note(self) -> str:
+        """What a realtime run under SCHED_FIFO with a bag risks; empty otherwise."""
+        if not (self.realtime_priority and self.record_bag):
+            return ""
+        return (f"note: the loop runs under SCHED_FIFO {self.realtime_priority}; the bag "
+                "recorder and the collector do not, and lose samples when it leaves them "
+                "too little CPU (docs/ros_interface.md; --no-bag helps)")
+
     def run(self) -> SimulationResult:
         self.out_dir.mkdir(parents=True, exist_ok=True)
+        note = self.scheduling_note()
+        if note:
+            self.log(note)
         params_file = write_params_file(self.scenario, self.out_dir / "params.yaml")
         context = Context()
         rclpy.init(context=context, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)

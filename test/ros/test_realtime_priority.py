@@ -100,6 +100,15 @@ def test_the_bringup_refuses_a_priority_in_lockstep(tmp_path, capsys):
     assert LOCKSTEP_PRIORITY_REFUSAL in capsys.readouterr().err
 
 
+def test_a_realtime_bringup_with_a_bag_says_what_it_risks(tmp_path):
+    scenario = load_scenario("sim1_p3")
+    with_bag = BringUp(scenario, tmp_path, timing_mode="realtime", realtime_priority=50)
+    assert "lose samples" in with_bag.scheduling_note()
+    assert BringUp(scenario, tmp_path, timing_mode="realtime", realtime_priority=50,
+                   record_bag=False).scheduling_note() == ""
+    assert BringUp(scenario, tmp_path, timing_mode="realtime").scheduling_note() == ""
+
+
 @installed
 @pytest.mark.skipif(not scheduling.fifo_permitted(), reason="SCHED_FIFO is not permitted here")
 def test_a_realtime_bringup_runs_its_loop_under_fifo(domain_id, tmp_path):
