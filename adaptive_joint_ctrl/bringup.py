@@ -85,6 +85,10 @@ class RunRecord:
         own, and a controller state for every joint and step but those the plant went
         through without an answer (its ``safe_actions`` in lockstep, ``deadline_misses``
         in realtime: a state lost while discovery completed is never answered)."""
+        # Counting first: this runs per message while a collector takes its backlog.
+        if self.plant_state and min(len(self.states), len(self.applied),
+                                    len(self.disturbance)) < self.plant_final_step:
+            return False
         return not self.missing(period_ns)
 
     def size(self) -> int:

@@ -78,4 +78,3 @@ def clock_qos() -> QoSProfile:
 def default_qos() -> QoSProfile:
     """Diagnostics, external torque, anything a human publishes with ``ros2 topic pub``."""
     return _reliable(10)
-

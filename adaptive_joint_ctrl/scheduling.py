@@ -79,26 +79,28 @@ def set_fifo_priority(priority: int, tids: Iterable[int] | None = None,
     """
     if not 1 <= priority <= MAX_PRIORITY:
         raise ValueError(f"realtime_priority {priority} is outside 1 to {MAX_PRIORITY}")
-    set_scheduler = set_scheduler or os.sched_setscheduler
-    count = 0
-    for tid in thread_ids() if tids is None else tids:
-        try:
-            set_scheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
-        except ProcessLookupError:
-            continue
-        except PermissionError as error:
-            raise ValueError(refusal_text(priority, error)) from error
-        count += 1
-    return count
+    try:
+        return _set_policy(os.SCHED_FIFO, priority, tids, set_scheduler)
+    except PermissionError as error:
+        raise ValueError(refusal_text(priority, error)) from error
 
 
 def restore_default_policy() -> int:
     """Put every thread of this process back under ``SCHED_OTHER`` (the default
     scheduler), as after ``set_fifo_priority``; returns how many threads were set."""
+    return _set_policy(os.SCHED_OTHER, 0)
+
+
+def _set_policy(policy: int, priority: int, tids: Iterable[int] | None = None,
+                set_scheduler: Callable[[int, int, os.sched_param], None] | None = None
+                ) -> int:
+    """``policy`` at ``priority`` for every thread of this process (or of ``tids``),
+    skipping threads that ended meanwhile; returns how many were set."""
+    set_scheduler = set_scheduler or os.sched_setscheduler
     count = 0
-    for tid in thread_ids():
+    for tid in thread_ids() if tids is None else tids:
         try:
-            os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+            set_scheduler(tid, policy, os.sched_param(priority))
         except ProcessLookupError:
             continue
         count += 1

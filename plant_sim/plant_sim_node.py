@@ -336,7 +336,7 @@ class PlantSimNode(Node):
         if not self.realtime:
             self._try_advance()
         elif len(self._efforts) == len(self.joint_names):
-            self._publish_records(self._take_held_records())
+            self._flush_records()
 
     def _wrong_stamp(self, joint: str, stamp_ns: int, effort: float) -> None:
         j = self._joint_index[joint]
@@ -473,10 +473,8 @@ class PlantSimNode(Node):
         self._conflicted = set()
         diverged = self._diverged()
         finished = diverged or (self.n_steps and self.stepper.step_index >= self.n_steps)
-        previous = self._take_held_records()
         if not finished:
             self._publish_state()  # first: it is the loop's critical path
-        self._publish_records(previous)
         self.diagnostics.count("steps")
         if saturated:
             self.diagnostics.count("saturated", saturated)
@@ -485,7 +483,7 @@ class PlantSimNode(Node):
         self._record(self._disturbance_pub, self._disturbance_buffer, stamp_ns,
                      efforts=total_external)
         if finished:
-            self._publish_records(self._take_held_records())
+            self._flush_records()
         if diverged:
             self._finish(f"diverged at {self.stepper.time_s} s", diverged=True)
         elif finished:
@@ -502,13 +500,12 @@ class PlantSimNode(Node):
         else:
             publisher.publish(buffer.fill(stamp_ns, positions, velocities, efforts))
 
-    def _take_held_records(self) -> list[HeldRecord]:
+    def _flush_records(self) -> None:
+        """Publish the held record messages, oldest first."""
+        if not self._held_records:
+            return
         held, self._held_records = self._held_records, []
-        return held
-
-    @staticmethod
-    def _publish_records(records: list[HeldRecord]) -> None:
-        for record in records:
+        for record in held:
             record.publisher.publish(record.buffer.fill(
                 record.stamp_ns, record.positions, record.velocities, record.efforts))
 
@@ -529,8 +526,10 @@ class PlantSimNode(Node):
         for j, (buffer, pub) in enumerate(zip(self._joint_buffers, self._joint_pubs)):
             pub.publish(buffer.fill(stamp_ns, (q[j],), (qd[j],), (self._last_applied[j],)))
         self._clock_pub.publish(self._clock_buffer.clock(stamp_ns))
+        self._flush_records()  # the previous step's (realtime), after the loop's inputs
+        # _advance replaces _last_applied with a new list each step: held as it is.
         self._record(self._states_pub, self._states_buffer, stamp_ns, q, qd,
-                     tuple(self._last_applied))
+                     self._last_applied)
 
     def _finish(self, message: str, diverged: bool = False) -> None:
         self.finished = True
@@ -573,7 +572,7 @@ class PlantSimNode(Node):
 
     def _on_reset(self, _request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:
-        self._publish_records(self._take_held_records())
+        self._flush_records()
         self.stepper.reset()
         self._reset_loop()
         self._external_runtime = [0.0] * len(self.joint_names)
