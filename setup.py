@@ -31,12 +31,18 @@ COMPILED_RK4 = Extension(
     extra_compile_args=["-O2", "-std=c99", "-ffp-contract=off", "-fno-fast-math",
                         "-fno-builtin"])
 
+# The thesis law's step in C, bit-identical to AdaptiveJointLaw (core/law.py), for the
+# controller node; optional and built with the same flags, for the same reason.
+COMPILED_LAW = Extension(
+    "adaptive_joint_ctrl.core._adaptive_law", ["adaptive_joint_ctrl/core/_adaptive_law.c"],
+    optional=True, extra_compile_args=COMPILED_RK4.extra_compile_args)
+
 setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(include=["adaptive_joint_ctrl", "adaptive_joint_ctrl.*",
                                     "plant_sim", "plant_sim.*"]),
-    ext_modules=[COMPILED_RK4],
+    ext_modules=[COMPILED_RK4, COMPILED_LAW],
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),

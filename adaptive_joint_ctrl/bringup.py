@@ -35,6 +35,7 @@ from adaptive_joint_ctrl import conversions, scheduling
 from adaptive_joint_ctrl.bag_io import SCENARIO_KEY
 from adaptive_joint_ctrl.bag_record import MATCHED_LINE
 from adaptive_joint_ctrl.conversions import BadInput, DiagnosticArray, JointState, JointTrajectory
+from adaptive_joint_ctrl.core.law import LAW_STEP_IMPLEMENTATIONS
 from adaptive_joint_ctrl.core.scenario import Scenario, load_scenario
 from adaptive_joint_ctrl.core.simulation import SimulationResult
 from adaptive_joint_ctrl.node_diagnostics import release_context
@@ -330,12 +331,13 @@ def node_command(exe: str, node_name: str, params_file: Path,
 
 
 def system_commands(scenario: Scenario, params_file: Path, timing_mode: str,
-                    extra_subscribers: int, realtime_priority: int = 0
-                    ) -> list[tuple[str, list[str]]]:
+                    extra_subscribers: int, realtime_priority: int = 0,
+                    law_step: str = "auto") -> list[tuple[str, list[str]]]:
     """``(name, command)`` of the reference generator, controllers and plant.
 
     ``realtime_priority`` (``SCHED_FIFO``, 0 for none) goes to the processes of the loop,
     the controllers and the plant; the reference generator only latches its horizons.
+    ``law_step`` is the controllers' ``law_step`` parameter.
     """
     missing = [n for n in ("reference_generator", "joint_controller", "plant_sim")
                if executable(n) is None]
@@ -348,7 +350,8 @@ def system_commands(scenario: Scenario, params_file: Path, timing_mode: str,
         name = controller_node_name(joint)
         commands.append((name, node_command(
             executable("joint_controller"), name, params_file,
-            ["-p", f"extra_subscribers:={extra_subscribers}", *priority])))
+            ["-p", f"extra_subscribers:={extra_subscribers}", "-p", f"law_step:={law_step}",
+             *priority])))
     commands.append((PLANT_NODE, node_command(
         executable("plant_sim"), PLANT_NODE, params_file,
         ["-p", f"timing_mode:={timing_mode}", "-p", "autostart:=false",
@@ -380,12 +383,13 @@ class BringUp:
     """One distributed run; ``run`` returns the result or raises ``RuntimeError``.
 
     ``realtime_priority`` (realtime mode only, else ``ValueError``) is the plant's and the
-    controllers' ``SCHED_FIFO`` priority.
+    controllers' ``SCHED_FIFO`` priority; ``law_step`` the controllers' ``law_step``
+    (``python`` runs an edited ``core/law.py`` in the nodes).
     """
 
     def __init__(self, scenario: Scenario, out_dir: Path, timing_mode: str = "lockstep",
                  record_bag: bool = True, storage: str = "mcap", timeout_s: float = 300.0,
-                 log=print, realtime_priority: int = 0) -> None:
+                 log=print, realtime_priority: int = 0, law_step: str = "auto") -> None:
         self.scenario = scenario
         self.out_dir = Path(out_dir)
         self.timing_mode = timing_mode
@@ -398,6 +402,9 @@ class BringUp:
         if not 0 <= realtime_priority <= scheduling.MAX_PRIORITY:
             raise ValueError(f"--realtime-priority must be 0 to {scheduling.MAX_PRIORITY}")
         self.realtime_priority = realtime_priority
+        if law_step not in LAW_STEP_IMPLEMENTATIONS:
+            raise ValueError(f"--law-step must be one of {LAW_STEP_IMPLEMENTATIONS}")
+        self.law_step = law_step
         self.children: list[Child] = []
         self.exit_codes: dict[str, int | None] = {}
         self.record: RunRecord | None = None
@@ -441,7 +448,7 @@ class BringUp:
             self.log("bag_record is not installed: this run is not recorded")
         extra = 1 + (1 if bag_exe else 0)
         for name, command in system_commands(self.scenario, params_file, self.timing_mode,
-                                             extra, self.realtime_priority):
+                                             extra, self.realtime_priority, self.law_step):
             # One at a time, each seen in the graph before the next starts: processes
             # that create their DDS participants at the same instant can race.
             self.children.append(start_child(name, command, self.out_dir / "logs"))
@@ -525,6 +532,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--realtime-priority", type=int, default=0, metavar="N",
                         help="SCHED_FIFO priority (1-98) of the plant and controller "
                         "processes, for --timing-mode realtime (default 0: none)")
+    parser.add_argument("--law-step", choices=LAW_STEP_IMPLEMENTATIONS, default="auto",
+                        help="the thesis law's step in the controllers: compiled, python "
+                        "(core/law.py as edited), or auto (compiled where it was built)")
     return parser
 
 
@@ -535,7 +545,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     scenario = load_scenario(args.scenario, overrides)
     try:
         bringup = BringUp(scenario, args.out, args.timing_mode, not args.no_bag,
-                          args.storage, args.timeout, realtime_priority=args.realtime_priority)
+                          args.storage, args.timeout, realtime_priority=args.realtime_priority,
+                          law_step=args.law_step)
     except ValueError as refused:
         parser.error(str(refused))
     started = time.monotonic()

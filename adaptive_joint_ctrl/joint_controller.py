@@ -25,7 +25,14 @@ from adaptive_joint_ctrl.core.controllers import (
     inertia_estimate_from_params,
     law_types,
 )
-from adaptive_joint_ctrl.core.law import InertiaEstimate, JointLaw, JointSample
+from adaptive_joint_ctrl.core.law import (
+    LAW_STEP_IMPLEMENTATIONS,
+    CompiledAdaptiveJointLaw,
+    InertiaEstimate,
+    JointLaw,
+    JointSample,
+    compiled_law_available,
+)
 from adaptive_joint_ctrl.node_diagnostics import LogHistogram, NodeDiagnostics, spin_node
 from adaptive_joint_ctrl.qos import (
     control_input_qos,
@@ -49,6 +56,10 @@ def node_params() -> tuple[RosParam, ...]:
         RosParam("controller_type", "thesis_adaptive", "law type, a key of law_types()",
                  choices=tuple(sorted(law_types())), read_only=True),
         RosParam("control_period", 0.001, "dt the law integrates over, s", 1e-6, 10.0),
+        RosParam("law_step", "auto", "thesis_adaptive's step: compiled "
+                 "(core/_adaptive_law.c), python (core/law.py, what the offline runner "
+                 "uses), or auto (compiled where it was built); the same results",
+                 choices=LAW_STEP_IMPLEMENTATIONS, read_only=True),
         RosParam("extra_subscribers", 0, "readers (recorder, collector) of "
                  "/<joint>/controller_state, and of /<joint>/effort besides the plant, that "
                  "must have matched before the first answer", 0, 100, read_only=True),
@@ -66,6 +77,7 @@ class JointControllerNode(Node):
             raise ValueError("parameter 'joint' is required (the joint this node controls)")
         self.controller_type = own["controller_type"]
         self._dt = own["control_period"]
+        self._law_step = own["law_step"]
         self._extra_subscribers = own["extra_subscribers"]
         self._law_params = {p.name: p for p in law_params(self.controller_type)}
         self._law_params["inertia_estimate.coupled_joint"] = RosParam(
@@ -91,6 +103,7 @@ class JointControllerNode(Node):
                                                             "references", "resets",
                                                             "repeated_answers"),
                                            refresh=self._report_timing)
+        self.diagnostics.set_value("law_step", self.law_step)
         self._effort_pub = None
         self._effort_buffer = conversions.EffortBuffer(self.joint)
         self._state_buffer = conversions.ControllerStateBuffer()
@@ -104,14 +117,22 @@ class JointControllerNode(Node):
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.get_logger().info(
-            f"controlling joint {self.joint!r} with {self.controller_type}, "
-            f"dt = {self._dt} s; {self._coupling_text()}")
+            f"controlling joint {self.joint!r} with {self.controller_type} "
+            f"({self.law_step} step), dt = {self._dt} s; {self._coupling_text()}")
+
+    @property
+    def law_step(self) -> str:
+        """The law's step in use: ``compiled`` or ``python``."""
+        return "compiled" if isinstance(self._law, CompiledAdaptiveJointLaw) else "python"
 
     # --- configuration -------------------------------------------------------------
 
     def _build_law(self, values: dict[str, Any]) -> JointLaw:
         law_values = {k: v for k, v in values.items() if not k.startswith("inertia_estimate.")}
-        return build_joint_law(self.controller_type, law_values)
+        if self._law_step == "compiled" and not compiled_law_available():
+            raise ValueError("law_step is 'compiled' but adaptive_joint_ctrl.core._adaptive_law "
+                             "was not built (no C compiler at install time?)")
+        return build_joint_law(self.controller_type, law_values, self._law_step)
 
     @staticmethod
     def _build_estimate(values: dict[str, Any]) -> InertiaEstimate | None:

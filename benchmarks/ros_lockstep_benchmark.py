@@ -25,7 +25,12 @@ import numpy as np
 
 from adaptive_joint_ctrl import conversions, scheduling
 from adaptive_joint_ctrl.bringup import BringUp, Child, start_child, stop_children, system_commands
-from adaptive_joint_ctrl.core.law import AdaptiveJointLaw, AdaptiveLawConfig, JointSample
+from adaptive_joint_ctrl.core.law import (
+    AdaptiveLawConfig,
+    JointSample,
+    adaptive_joint_law,
+    compiled_law_available,
+)
 from adaptive_joint_ctrl.core.reference import CycloidReference
 from adaptive_joint_ctrl.core.scenario import load_scenario
 from adaptive_joint_ctrl.reference_generator import horizon
@@ -120,16 +125,17 @@ def four_processes(name: str, duration: float, mode: str = "lockstep",
             stop_children(children)
 
 
-def system_run(name: str, duration: float, mode: str, realtime_priority: int = 0
-               ) -> dict[str, str]:
+def system_run(name: str, duration: float, mode: str, realtime_priority: int = 0,
+               law_step: str = "auto") -> dict[str, str]:
     scenario = load_scenario(name, {"timing.duration_s": duration})
     with tempfile.TemporaryDirectory() as out:
         bringup = BringUp(scenario, Path(out), timing_mode=mode, record_bag=False,
                           timeout_s=900.0, log=lambda _m: None,
-                          realtime_priority=realtime_priority)
+                          realtime_priority=realtime_priority, law_step=law_step)
         bringup.run()
     values = dict(bringup.record.plant_diagnostics)
     for node, diag in bringup.record.node_diagnostics.items():
+        values[f"{node} law_step"] = diag.get("law_step", "?")
         for figure in ("compute_us", "compute_cpu_us"):
             if f"{figure}_p50" in diag:
                 values[f"{node} {figure} p50/p99"] = (f"{diag[f'{figure}_p50']}/"
@@ -137,9 +143,10 @@ def system_run(name: str, duration: float, mode: str, realtime_priority: int = 0
     return values
 
 
-def law_compute_us(n_steps: int = 3000, repeats: int = 5, evict: bool = False
-                   ) -> tuple[float, float]:
-    """p50 and p99 of one controller step outside ROS: reference lookup plus law.
+def law_compute_us(n_steps: int = 3000, repeats: int = 5, evict: bool = False,
+                   law_step: str = "python") -> tuple[float, float]:
+    """p50 and p99 of one controller step outside ROS: reference lookup plus law, the
+    law's step in ``python`` or ``compiled`` (``adaptive_joint_law``).
 
     ``evict`` runs, between steps and untimed, what a loaded node does between two of
     its steps to the caches: reads 32 MB and runs unrelated Python (a JSON dump). Each
@@ -152,7 +159,7 @@ def law_compute_us(n_steps: int = 3000, repeats: int = 5, evict: bool = False
     other = {str(i): [i, str(i)] for i in range(20000)}
     timings = []
     for _ in range(repeats if not evict else 1):
-        law = AdaptiveJointLaw(AdaptiveLawConfig())
+        law = adaptive_joint_law(AdaptiveLawConfig(), law_step)
         for k in range(n_steps):
             if evict:
                 junk.sum()
@@ -218,10 +225,15 @@ def realtime_rounds(scenario: str, seconds: float, periods: list[float],
             print(realtime_row(f"realtime {rate}, {scenario}, 4 processes, {policy}",
                                four_processes(scenario, seconds, "realtime", period,
                                               realtime_priority=priority)), flush=True)
-    for priority in priorities:
-        rt = system_run(scenario, seconds, "realtime", priority)
+    # The Python law once, beside the default (compiled where built), in the bring-up
+    # whose in-node compute time is the least disturbed: the last, under SCHED_FIFO.
+    runs = [(priority, "auto") for priority in priorities] + [(priorities[-1], "python")]
+    for priority, law_step in runs:
+        rt = system_run(scenario, seconds, "realtime", priority, law_step)
         policy = f"SCHED_FIFO {priority}" if priority else "default scheduler"
-        print(f"realtime 1 kHz {scenario} through the bring-up (+ collector), {policy}: "
+        steps = sorted({v for k, v in rt.items() if k.endswith("law_step")})
+        print(f"realtime 1 kHz {scenario} through the bring-up (+ collector), {policy}, "
+              f"{'/'.join(steps)} law step: "
               f"{rt['steps']} steps, state {rt.get('state')}, deadline misses "
               f"{rt['deadline_misses']} (rate {rt['deadline_miss_rate']}), latency "
               f"p50/p99/max {rt['latency_us_p50']}/{rt['latency_us_p99']}/"
@@ -264,12 +276,13 @@ def main() -> None:
               "are skipped", flush=True)
     realtime_rounds(args.realtime_scenario, args.realtime_s,
                     [float(p) for p in args.realtime_periods.split(",")], joints, priorities)
-    p50, p99 = law_compute_us()
-    print(f"controller step (lookup + law) outside ROS: p50 {p50:.2f} us, p99 {p99:.2f} us "
-          f"(target < 20 us)")
-    p50, p99 = law_compute_us(n_steps=1500, evict=True)
-    print(f"the same, caches evicted before each step (as in a loaded node): p50 "
-          f"{p50:.2f} us, p99 {p99:.2f} us", flush=True)
+    for law_step in ("python", "compiled") if compiled_law_available() else ("python",):
+        p50, p99 = law_compute_us(law_step=law_step)
+        print(f"controller step (lookup + {law_step} law) outside ROS: p50 {p50:.2f} us, "
+              f"p99 {p99:.2f} us (target < 20 us)")
+        p50, p99 = law_compute_us(n_steps=1500, evict=True, law_step=law_step)
+        print(f"the same, caches evicted before each step (as in a loaded node): p50 "
+              f"{p50:.2f} us, p99 {p99:.2f} us", flush=True)
 
 
 if __name__ == "__main__":

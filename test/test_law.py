@@ -17,13 +17,24 @@ from adaptive_joint_ctrl.core.law import (
     INTEGRATION_RULES,
     AdaptiveJointLaw,
     AdaptiveLawConfig,
+    CompiledAdaptiveJointLaw,
     GainShaping,
     InertiaEstimate,
     JointSample,
+    adaptive_joint_law,
+    compiled_law_available,
 )
 from plant_sim.model import PlantConditions, Puma560TwoLink
 
 DT = 1e-3
+
+
+@pytest.fixture(params=["python", pytest.param("compiled", marks=pytest.mark.skipif(
+    not compiled_law_available(), reason="core._adaptive_law was not built"))])
+def law_class(request):
+    """Both steps of the law face the same hand computations: the Python reference and
+    its compiled transliteration (core/_adaptive_law.c)."""
+    return AdaptiveJointLaw if request.param == "python" else CompiledAdaptiveJointLaw
 
 # (e rad, edot rad/s, reference acceleration rad/s^2) for a few steps.
 INPUTS = [(1e-4, 2e-3, 3.0), (-2e-4, 5e-3, 2.5), (3e-4, -1e-3, -1.0), (0.0, 4e-3, 0.5)]
@@ -64,12 +75,12 @@ def run(law: AdaptiveJointLaw, inputs, dt: float = DT, inertia: float = 1.0):
     return np.array(rows)
 
 
-def test_first_step_by_hand_euler_backward():
+def test_first_step_by_hand_euler_backward(law_class):
     """Thesis joint 1 values, e = 1e-4 rad, edot = 2e-3 rad/s, a_r = 3 rad/s^2, dt = 1 ms:
     r = 8000 e + 800 edot = 2.4; K_i = 10 (1e-3 * 2.4) + 0.02 * 2.4 * 2.4 = 0.1392;
     K_p = 10 * 1e-3 * 2.4 * 1e-4 = 2.4e-6; K_d = 10 * 1e-3 * 2.4 * 2e-3 = 4.8e-5;
     K_f = 1e-3 * 2.4 * 3 + 0.02 * 2.4 * 3 = 0.1512."""
-    out = AdaptiveJointLaw().update(1e-4, 2e-3, 3.0, DT)
+    out = law_class().update(1e-4, 2e-3, 3.0, DT)
     assert_allclose([out.r, out.k_i, out.k_p, out.k_d, out.k_f],
                     [2.4, 0.1392, 2.4e-6, 4.8e-5, 0.1512], rtol=1e-12)
     expected_effort = 0.1392 + 2.4e-6 * 1e-4 + 4.8e-5 * 2e-3 + 0.1512 * 3.0
@@ -77,21 +88,21 @@ def test_first_step_by_hand_euler_backward():
     assert out.saturated is False
 
 
-def test_first_step_by_hand_euler_forward_and_trapezoidal():
+def test_first_step_by_hand_euler_forward_and_trapezoidal(law_class):
     """Forward Euler: the first step's integrals are still zero, only the proportional
     (accelerator) terms act. Trapezoid: half of the backward rectangle."""
-    fwd = AdaptiveJointLaw(AdaptiveLawConfig(integration="euler_forward"))
+    fwd = law_class(AdaptiveLawConfig(integration="euler_forward"))
     out = fwd.update(1e-4, 2e-3, 3.0, DT)
     assert_allclose([out.k_i, out.k_p, out.k_d, out.k_f],
                     [0.02 * 2.4 * 2.4, 0.0, 0.0, 0.02 * 2.4 * 3.0], rtol=1e-12)
-    trap = AdaptiveJointLaw(AdaptiveLawConfig(integration="trapezoidal"))
+    trap = law_class(AdaptiveLawConfig(integration="trapezoidal"))
     out = trap.update(1e-4, 2e-3, 3.0, DT)
     assert_allclose([out.k_i, out.k_p, out.k_d, out.k_f],
                     [10 * 0.5e-3 * 2.4 + 0.1152, 10 * 0.5e-3 * 2.4e-4,
                      10 * 0.5e-3 * 4.8e-3, 0.5e-3 * 7.2 + 0.144], rtol=1e-12)
 
 
-def test_second_step_by_hand_all_rules():
+def test_second_step_by_hand_all_rules(law_class):
     """Step 2 with e = -2e-4, edot = 5e-3, a_r = 2.5: r = -1.6 + 4 = 2.4 again, so the
     int r part of K_i after two steps is 10 dt (2.4 + 2.4) (backward), 10 dt 2.4 (forward:
     the current sample is not in yet) and 10 dt (2.4 / 2 + (2.4 + 2.4) / 2) (trapezoid,
@@ -103,7 +114,7 @@ def test_second_step_by_hand_all_rules():
         "trapezoidal": 10 * DT * (0.5 * 2.4 + 0.5 * (2.4 + 2.4)) + k0_term,
     }
     for rule, k_i in expected_k_i.items():
-        law = AdaptiveJointLaw(AdaptiveLawConfig(integration=rule))
+        law = law_class(AdaptiveLawConfig(integration=rule))
         law.update(*INPUTS[0], DT)
         out = law.update(*INPUTS[1], DT)
         assert_allclose(out.r, 2.4, rtol=1e-12)
@@ -111,10 +122,10 @@ def test_second_step_by_hand_all_rules():
 
 
 @pytest.mark.parametrize("rule", INTEGRATION_RULES)
-def test_every_step_matches_explicit_sums(rule):
+def test_every_step_matches_explicit_sums(rule, law_class):
     cfg = AdaptiveLawConfig(integration=rule, f1=GainShaping("abs_r", 0.3),
                             f2=GainShaping("constant", 0.1))
-    law = AdaptiveJointLaw(cfg)
+    law = law_class(cfg)
     got = run(law, INPUTS)
     for k in range(len(INPUTS)):
         assert_allclose(got[k], history_gains(cfg, INPUTS[: k + 1], DT), rtol=1e-12,
@@ -122,8 +133,8 @@ def test_every_step_matches_explicit_sums(rule):
 
 
 @pytest.mark.parametrize("rule", INTEGRATION_RULES)
-def test_gains_stay_zero_at_zero_error(rule):
-    law = AdaptiveJointLaw(AdaptiveLawConfig(integration=rule))
+def test_gains_stay_zero_at_zero_error(rule, law_class):
+    law = law_class(AdaptiveLawConfig(integration=rule))
     for acc in (0.0, 0.0, 7.0, -3.0):  # reference acceleration does not matter when r = 0
         out = law.update(0.0, 0.0, acc, DT)
         assert_allclose([out.effort, out.r, out.k_i, out.k_p, out.k_d, out.k_f], 0.0,
@@ -138,31 +149,31 @@ def test_gains_stay_zero_at_zero_error(rule):
     ("int r e", dict(c1=10.0), 10.0 * DT * 8.0 * 1e-3 * 1e-3),
     ("f1 r e", dict(f1=GainShaping("constant", 2.0)), 2.0 * 8.0 * 1e-3 * 1e-3),
 ])
-def test_each_term_alone_sign_and_magnitude(term, config, expected):
+def test_each_term_alone_sign_and_magnitude(term, config, expected, law_class):
     zero = dict(c0=0.0, c1=0.0, c2=0.0, c3=0.0, k0=0.0, f3=GainShaping("constant", 0.0))
     zero.update(config)
-    out = AdaptiveJointLaw(AdaptiveLawConfig(p3=0.0, **zero)).update(1e-3, 0.0, 0.0, DT)
+    out = law_class(AdaptiveLawConfig(p3=0.0, **zero)).update(1e-3, 0.0, 0.0, DT)
     assert out.effort > 0.0, term
     assert_allclose(out.effort, expected, rtol=1e-12, err_msg=term)
     # Every term is odd in e (K_p e = c1 dt p2 e^3 ...): the sign follows the error.
-    negative = AdaptiveJointLaw(AdaptiveLawConfig(p3=0.0, **zero)).update(-1e-3, 0.0, 0.0, DT)
+    negative = law_class(AdaptiveLawConfig(p3=0.0, **zero)).update(-1e-3, 0.0, 0.0, DT)
     assert_allclose(negative.effort, -expected, rtol=1e-12, err_msg=term)
 
 
-def test_feedforward_and_damping_terms_by_hand():
+def test_feedforward_and_damping_terms_by_hand(law_class):
     """K_f a_r with r from edot only: r = 800 * 1e-3 = 0.8, a_r = 2:
     K_f = 1 * dt * 0.8 * 2 + 0.02 * 0.8 * 2 = 0.0336; K_d = 10 dt 0.8 * 1e-3 = 8e-6."""
     cfg = AdaptiveLawConfig(c0=0.0, k0=0.0, c1=0.0)
-    out = AdaptiveJointLaw(cfg).update(0.0, 1e-3, 2.0, DT)
+    out = law_class(cfg).update(0.0, 1e-3, 2.0, DT)
     assert_allclose([out.k_f, out.k_d], [0.0336, 8e-6], rtol=1e-12)
     assert_allclose(out.effort, 0.0336 * 2.0 + 8e-6 * 1e-3, rtol=1e-12)
 
 
-def test_accelerator_switches():
-    base = AdaptiveJointLaw().update(1e-4, 2e-3, 3.0, DT)
-    no_ki = AdaptiveJointLaw(AdaptiveLawConfig(accelerator_ki=False)).update(1e-4, 2e-3,
+def test_accelerator_switches(law_class):
+    base = law_class().update(1e-4, 2e-3, 3.0, DT)
+    no_ki = law_class(AdaptiveLawConfig(accelerator_ki=False)).update(1e-4, 2e-3,
                                                                              3.0, DT)
-    no_kf = AdaptiveJointLaw(AdaptiveLawConfig(accelerator_kf=False)).update(1e-4, 2e-3,
+    no_kf = law_class(AdaptiveLawConfig(accelerator_kf=False)).update(1e-4, 2e-3,
                                                                              3.0, DT)
     assert_allclose(base.k_i - no_ki.k_i, 0.02 * 2.4 * 2.4, rtol=1e-12)
     assert_allclose([no_ki.k_p, no_ki.k_d, no_ki.k_f], [base.k_p, base.k_d, base.k_f])
@@ -170,38 +181,38 @@ def test_accelerator_switches():
     assert_allclose([no_kf.k_i, no_kf.k_p, no_kf.k_d], [base.k_i, base.k_p, base.k_d])
 
 
-def test_gain_shaping_kinds():
+def test_gain_shaping_kinds(law_class):
     r = -2.5
     assert GainShaping("constant", 0.3)(r) == 0.3
     assert_allclose(GainShaping("abs_r", 0.3)(r), 0.75)
     cfg_const = AdaptiveLawConfig(f3=GainShaping("constant", 0.02))
     cfg_abs = AdaptiveLawConfig(f3=GainShaping("abs_r", 0.02))
-    a = AdaptiveJointLaw(cfg_const).update(1e-4, 2e-3, 3.0, DT)
-    b = AdaptiveJointLaw(cfg_abs).update(1e-4, 2e-3, 3.0, DT)
+    a = law_class(cfg_const).update(1e-4, 2e-3, 3.0, DT)
+    b = law_class(cfg_abs).update(1e-4, 2e-3, 3.0, DT)
     # Proportional K_f term: 0.02 r a versus 0.02 |r| r a, with r = 2.4.
     assert_allclose(b.k_f - a.k_f, 0.02 * 2.4 * 3.0 * (2.4 - 1.0), rtol=1e-12)
 
 
-def test_effort_limit_clamps_and_flags():
-    free = AdaptiveJointLaw().update(1e-2, 0.0, 0.0, DT)
+def test_effort_limit_clamps_and_flags(law_class):
+    free = law_class().update(1e-2, 0.0, 0.0, DT)
     assert free.effort > 50.0
-    limited = AdaptiveJointLaw(AdaptiveLawConfig(effort_limit=50.0))
+    limited = law_class(AdaptiveLawConfig(effort_limit=50.0))
     out = limited.update(1e-2, 0.0, 0.0, DT)
     assert out.effort == 50.0 and out.saturated
     assert_allclose([out.k_i, out.k_p], [free.k_i, free.k_p])  # gains are not clamped
-    out = AdaptiveJointLaw(AdaptiveLawConfig(effort_limit=50.0)).update(-1e-2, 0.0, 0.0, DT)
+    out = law_class(AdaptiveLawConfig(effort_limit=50.0)).update(-1e-2, 0.0, 0.0, DT)
     assert out.effort == -50.0 and out.saturated
-    small = AdaptiveJointLaw(AdaptiveLawConfig(effort_limit=50.0)).update(1e-5, 0.0, 0.0, DT)
+    small = law_class(AdaptiveLawConfig(effort_limit=50.0)).update(1e-5, 0.0, 0.0, DT)
     assert not small.saturated and 0.0 < small.effort < 50.0
 
 
 @pytest.mark.parametrize("rule", INTEGRATION_RULES)
-def test_inertia_scales_every_term(rule):
+def test_inertia_scales_every_term(rule, law_class):
     """Chapter 5: every integral and proportional term is multiplied by m_hat."""
     cfg = AdaptiveLawConfig(integration=rule, f1=GainShaping("abs_r", 0.3),
                             f2=GainShaping("constant", 0.1))
-    unit = run(AdaptiveJointLaw(cfg), INPUTS)
-    scaled = run(AdaptiveJointLaw(cfg), INPUTS, inertia=2.5)
+    unit = run(law_class(cfg), INPUTS)
+    scaled = run(law_class(cfg), INPUTS, inertia=2.5)
     assert_allclose(scaled[:, 1], unit[:, 1])  # r does not change
     assert_allclose(scaled[:, [0, 2, 3, 4, 5]], 2.5 * unit[:, [0, 2, 3, 4, 5]], rtol=1e-12,
                     atol=1e-15)
@@ -209,8 +220,8 @@ def test_inertia_scales_every_term(rule):
 
 
 @pytest.mark.parametrize("rule", INTEGRATION_RULES)
-def test_reset_returns_to_zero(rule):
-    law = AdaptiveJointLaw(AdaptiveLawConfig(integration=rule))
+def test_reset_returns_to_zero(rule, law_class):
+    law = law_class(AdaptiveLawConfig(integration=rule))
     first = run(law, INPUTS)
     assert law.integrals != (0.0, 0.0, 0.0, 0.0)
     law.reset()
@@ -221,17 +232,17 @@ def test_reset_returns_to_zero(rule):
     assert_allclose(run(law, INPUTS), first, rtol=0.0, atol=0.0)
 
 
-def test_compute_uses_joint_sample_errors():
+def test_compute_uses_joint_sample_errors(law_class):
     sample = JointSample(position=0.5, velocity=0.1, ref_position=0.5001,
                          ref_velocity=0.102, ref_acceleration=3.0, inertia=1.7)
-    via_sample = AdaptiveJointLaw().compute(sample, DT)
-    direct = AdaptiveJointLaw().update(0.5001 - 0.5, 0.102 - 0.1, 3.0, DT, 1.7)
+    via_sample = law_class().compute(sample, DT)
+    direct = law_class().update(0.5001 - 0.5, 0.102 - 0.1, 3.0, DT, 1.7)
     assert_allclose(tuple(via_sample[:6]), tuple(direct[:6]), rtol=1e-15)
 
 
-def test_dt_enters_the_integrals():
-    a = AdaptiveJointLaw(AdaptiveLawConfig(k0=0.0)).update(1e-3, 0.0, 0.0, 1e-3)
-    b = AdaptiveJointLaw(AdaptiveLawConfig(k0=0.0)).update(1e-3, 0.0, 0.0, 2e-3)
+def test_dt_enters_the_integrals(law_class):
+    a = law_class(AdaptiveLawConfig(k0=0.0)).update(1e-3, 0.0, 0.0, 1e-3)
+    b = law_class(AdaptiveLawConfig(k0=0.0)).update(1e-3, 0.0, 0.0, 2e-3)
     assert_allclose(b.k_i, 2.0 * a.k_i, rtol=1e-12)
 
 
@@ -278,3 +289,72 @@ def test_bad_inertia_estimates_refused():
         InertiaEstimate(1.0, 2.0, "elbow")
     with pytest.raises(ValueError, match="> 0"):
         InertiaEstimate(0.0)
+
+
+def _bits(out) -> list:
+    """An output's values, floats by their bits (NaN equals NaN, -0.0 differs from 0.0)."""
+    return [v.hex() if isinstance(v, float) else v for v in out]
+
+
+# Every integration rule and shaping kind, both accelerator switches, with and without
+# the effort limit.
+COMPILED_CONFIGS = [
+    AdaptiveLawConfig(integration=rule, f1=GainShaping(kind, 0.3),
+                      f2=GainShaping("constant", 0.1), f3=GainShaping(kind, 0.02),
+                      accelerator_ki=k_i, accelerator_kf=k_f, effort_limit=limit)
+    for rule in INTEGRATION_RULES for kind in ("constant", "abs_r")
+    for k_i, k_f in ((True, True), (False, True), (True, False)) for limit in (None, 80.0)]
+
+
+@pytest.mark.skipif(not compiled_law_available(), reason="core._adaptive_law was not built")
+@pytest.mark.parametrize("config", COMPILED_CONFIGS)
+def test_compiled_step_equals_python_bit_for_bit(config):
+    """The same doubles at every step, far outside a controller's working range too:
+    errors over twelve decades, infinities, NaNs, signed zeros, the inertia and dt
+    varying; and the same integrals after."""
+    rng = np.random.default_rng(7)
+    specials = [0.0, -0.0, 1e-300, 1e200, -1e200, math.inf, -math.inf, math.nan]
+    python, compiled = AdaptiveJointLaw(config), CompiledAdaptiveJointLaw(config)
+    for i in range(400):
+        e, edot, acc = (float(v) for v in rng.uniform(-1, 1, 3) * 10.0 ** rng.uniform(-6, 6, 3))
+        if i % 50 == 49:
+            e = specials[(i // 50) % len(specials)]
+        dt, inertia = float(rng.uniform(1e-5, 0.02)), float(rng.uniform(0.1, 5.0))
+        assert _bits(compiled.update(e, edot, acc, dt, inertia)) == _bits(
+            python.update(e, edot, acc, dt, inertia)), (i, e, edot, acc)
+        sample = JointSample(*(float(v) for v in rng.uniform(-2, 2, 5)), inertia)
+        assert _bits(compiled.compute(sample, dt)) == _bits(python.compute(sample, dt))
+        assert type(compiled.compute(sample, dt)) is type(python.compute(sample, dt))
+    assert _bits(compiled.integrals) == _bits(python.integrals)
+
+
+@pytest.mark.skipif(not compiled_law_available(), reason="core._adaptive_law was not built")
+def test_compiled_config_replaced_mid_run_keeps_the_integrals():
+    """What a `ros2 param set` on a gain does in the node: the next step uses the new
+    parameters, from the integrals so far."""
+    python, compiled = AdaptiveJointLaw(), CompiledAdaptiveJointLaw()
+    for law in (python, compiled):
+        run(law, INPUTS)
+        law.config = law.config.with_changes(c0=3.0, integration="trapezoidal",
+                                             f1=GainShaping("abs_r", 0.5), effort_limit=1.0)
+    assert compiled.integrals == python.integrals != (0.0, 0.0, 0.0, 0.0)
+    assert compiled.config == python.config
+    assert_allclose(run(compiled, INPUTS * 3), run(python, INPUTS * 3), rtol=0.0, atol=0.0)
+
+
+def test_law_step_choice(monkeypatch):
+    from adaptive_joint_ctrl.core.controllers import build_joint_law
+    with pytest.raises(ValueError, match="law step"):
+        adaptive_joint_law(None, "numba")
+    with pytest.raises(ValueError, match="only for thesis_adaptive"):
+        build_joint_law("pid", {}, "compiled")
+    assert type(build_joint_law("pid", {}, "auto")).__name__ == "PidJointLaw"
+    expected = CompiledAdaptiveJointLaw if compiled_law_available() else AdaptiveJointLaw
+    assert type(build_joint_law("thesis_adaptive", {"k0": 0.5}, "auto")) is expected
+    assert build_joint_law("thesis_adaptive", {"k0": 0.5}, "auto").config.k0 == 0.5
+    assert type(build_joint_law("thesis_adaptive", {})) is AdaptiveJointLaw  # the default
+    monkeypatch.setattr("adaptive_joint_ctrl.core.law._adaptive_law", None)
+    assert not compiled_law_available()
+    assert type(adaptive_joint_law(None, "auto")) is AdaptiveJointLaw
+    with pytest.raises(RuntimeError, match="not built"):
+        adaptive_joint_law(None, "compiled")

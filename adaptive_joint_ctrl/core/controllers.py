@@ -14,6 +14,7 @@ from typing import Any, Protocol
 
 from adaptive_joint_ctrl.core.law import (
     INTEGRATION_RULES,
+    LAW_STEP_IMPLEMENTATIONS,
     AdaptiveJointLaw,
     AdaptiveLawConfig,
     GainShaping,
@@ -21,6 +22,7 @@ from adaptive_joint_ctrl.core.law import (
     JointLaw,
     JointSample,
     LawOutput,
+    adaptive_joint_law,
 )
 from adaptive_joint_ctrl.core.reference import ReferenceSample
 
@@ -240,12 +242,27 @@ def law_types() -> dict[str, LawType]:
     }
 
 
-def build_joint_law(law_type: str, params: Mapping[str, Any]) -> JointLaw:
-    """Build one joint's law of type ``law_type`` from nested or dotted parameters."""
+def build_joint_law(law_type: str, params: Mapping[str, Any], law_step: str = "python"
+                    ) -> JointLaw:
+    """Build one joint's law of type ``law_type`` from nested or dotted parameters.
+
+    ``law_step`` is one of ``LAW_STEP_IMPLEMENTATIONS``: ``compiled`` (the thesis law's
+    step in C, ``CompiledAdaptiveJointLaw``), ``python``, or ``auto`` (compiled where it
+    exists and was built). Only ``thesis_adaptive`` has a compiled step.
+    """
     types = law_types()
     if law_type not in types:
         raise ValueError(f"unknown controller type {law_type!r}; known: {sorted(types)}")
-    return types[law_type].build(flatten_params(params))
+    if law_step not in LAW_STEP_IMPLEMENTATIONS:
+        raise ValueError(f"law_step must be one of {LAW_STEP_IMPLEMENTATIONS}, got "
+                         f"{law_step!r}")
+    law = types[law_type].build(flatten_params(params))
+    if law_type == "thesis_adaptive":
+        return adaptive_joint_law(law.config, law_step)
+    if law_step == "compiled":
+        raise ValueError(f"law_step 'compiled' exists only for thesis_adaptive, not "
+                         f"{law_type!r}")
+    return law
 
 
 def inertia_parameter_specs() -> tuple[ParameterSpec, ...]:

@@ -21,7 +21,13 @@ import math
 from dataclasses import dataclass, field, replace
 from typing import NamedTuple, Protocol
 
+try:  # the optional compiled step (setup.py builds it where a C compiler is available)
+    from adaptive_joint_ctrl.core import _adaptive_law
+except ImportError:  # pragma: no cover - depends on the build machine
+    _adaptive_law = None
+
 INTEGRATION_RULES = ("euler_backward", "euler_forward", "trapezoidal")
+LAW_STEP_IMPLEMENTATIONS = ("auto", "compiled", "python")
 
 
 @dataclass(frozen=True)
@@ -244,6 +250,84 @@ class AdaptiveJointLaw:
         return self.update(sample.ref_position - sample.position,
                            sample.ref_velocity - sample.velocity,
                            sample.ref_acceleration, dt, sample.inertia)
+
+
+def compiled_law_available() -> bool:
+    """Whether ``core._adaptive_law`` (the compiled step of the thesis law) was built."""
+    return _adaptive_law is not None
+
+
+class CompiledAdaptiveJointLaw:
+    """``AdaptiveJointLaw`` with its step in C (``core/_adaptive_law.c``).
+
+    The same doubles as the Python law, bit for bit (``test_law.py`` compares them): the
+    C is a transliteration that keeps Python's order of operations. The Python law stays
+    the reference that the offline runner uses and a researcher edits; the controller
+    node takes this one where it was built (its ``law_step`` parameter), for the
+    per-step cost that docs/performance.md measures. A changed ``AdaptiveJointLaw`` then
+    no longer matches it, and the lockstep parity tests say so.
+
+    Parameters
+    ----------
+    config : AdaptiveLawConfig, optional
+        As ``AdaptiveJointLaw``.
+
+    Raises
+    ------
+    RuntimeError
+        Where the extension was not built.
+    """
+
+    def __init__(self, config: AdaptiveLawConfig | None = None) -> None:
+        if _adaptive_law is None:
+            raise RuntimeError("adaptive_joint_ctrl.core._adaptive_law was not built "
+                               "(no C compiler at install time?)")
+        self._compiled = _adaptive_law.Law(LawOutput)
+        # The C methods themselves: no Python frame in the step.
+        self.update = self._compiled.update
+        self.compute = self._compiled.compute
+        self.config = config if config is not None else AdaptiveLawConfig()
+
+    @property
+    def config(self) -> AdaptiveLawConfig:
+        """The law's parameters; a new value applies from the next step, keeping the
+        integrals."""
+        return self._config
+
+    @config.setter
+    def config(self, config: AdaptiveLawConfig) -> None:
+        def shaping(f: GainShaping) -> tuple[bool, float]:
+            return f.kind == "abs_r", f.value
+
+        self._compiled.configure(
+            config.p2, config.p3, config.c0, config.c1, config.c2, config.c3, config.k0,
+            *shaping(config.f1), *shaping(config.f2), *shaping(config.f3),
+            config.accelerator_ki, config.accelerator_kf,
+            INTEGRATION_RULES.index(config.integration),
+            0.0 if config.effort_limit is None else config.effort_limit)
+        self._config = config
+
+    def reset(self) -> None:
+        """Zero the four integrals, so every gain restarts from zero."""
+        self._compiled.reset()
+
+    @property
+    def integrals(self) -> tuple[float, float, float, float]:
+        """As ``AdaptiveJointLaw.integrals``."""
+        return self._compiled.integrals
+
+
+def adaptive_joint_law(config: AdaptiveLawConfig | None = None, implementation: str = "python"
+                       ) -> AdaptiveJointLaw | CompiledAdaptiveJointLaw:
+    """The thesis law with its step in ``python`` or ``compiled`` C, or ``auto``: compiled
+    where it was built, else Python. ``compiled`` raises ``RuntimeError`` where it was
+    not built."""
+    if implementation not in LAW_STEP_IMPLEMENTATIONS:
+        raise ValueError(f"law step must be one of {LAW_STEP_IMPLEMENTATIONS}, got "
+                         f"{implementation!r}")
+    if implementation == "compiled" or (implementation == "auto" and compiled_law_available()):
+        return CompiledAdaptiveJointLaw(config)
+    return AdaptiveJointLaw(config)
 
 
 @dataclass(frozen=True)
