@@ -289,8 +289,9 @@ class JointControllerNode(Node):
         return None if position is None else self._estimate(position)
 
     def _step(self, sample: conversions.JointSampleMsg) -> None:
-        started = time.perf_counter_ns()
+        # The CPU clock outside the wall window: reading it is a system call (no vDSO).
         cpu_started = time.thread_time_ns()
+        started = time.perf_counter_ns()
         ref = None if self._horizon is None else self._horizon.lookup(sample.stamp_ns)
         if ref is None or self._effort_pub is None:
             self.diagnostics.bad_input(

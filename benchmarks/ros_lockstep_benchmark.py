@@ -2,7 +2,7 @@
 realtime mode at 1 kHz and 500 Hz beside the bare transport in the same mode, and the
 controller's compute time per step.
 
-    .venv/bin/python benchmarks/ros_lockstep_benchmark.py [--rounds 3] [--steps 3000]
+    .venv/bin/python benchmarks/ros_lockstep_benchmark.py [--rounds 5] [--steps 3000]
 
 Prints figures and ratios (no assertions): see docs/performance.md. It uses its own
 ROS_DOMAIN_ID (default 222) on localhost.
@@ -174,12 +174,15 @@ def law_compute_us(n_steps: int = 3000, repeats: int = 5, evict: bool = False,
 
 
 def lockstep_rounds(rounds: int, n_steps: int, joints: list[str]) -> None:
+    """Each round runs the bare transport before and after the system (A-B-A): the
+    machine's speed drifts within minutes, and the mean of the two brackets the run."""
     system, python_step, bare, bringup = [], [], [], []
     for round_ in range(rounds):
         bare_run = bare_limit(n_steps, joints)
-        bare.append(bare_run["steps_per_wall_s"])
         run = four_processes("sim4_all", n_steps / 1000.0)
         system.append(run["steps_per_wall_s"])
+        bare_after = bare_limit(n_steps, joints)["steps_per_wall_s"]
+        bare.append(0.5 * (bare_run["steps_per_wall_s"] + bare_after))
         python_step.append(four_processes("sim4_all", n_steps / 1000.0,
                                           plant_step="python")["steps_per_wall_s"])
         diag = system_run("sim4_all", n_steps / 1000.0, "lockstep")
@@ -187,7 +190,8 @@ def lockstep_rounds(rounds: int, n_steps: int, joints: list[str]) -> None:
         step = diag.get("plant_step", "?")
         print(f"round {round_ + 1}: 4-process system {system[-1]:.0f} steps/s ({step} RK4; "
               f"{python_step[-1]:.0f} with the Python RK4), bare "
-              f"transport {bare[-1]:.0f} steps/s, ratio {system[-1] / bare[-1]:.2f} (Python "
+              f"transport {bare_run['steps_per_wall_s']:.0f} before and {bare_after:.0f} "
+              f"after, mean {bare[-1]:.0f} steps/s, ratio {system[-1] / bare[-1]:.2f} (Python "
               f"RK4 {python_step[-1] / bare[-1]:.2f}); plant process CPU per step "
               f"{run['process_cpu_us_per_step']:.0f} us (bare "
               f"{bare_run['process_cpu_us_per_step']:.0f} us); full bring-up (+ collector "
@@ -197,7 +201,8 @@ def lockstep_rounds(rounds: int, n_steps: int, joints: list[str]) -> None:
     ratios = [x / y for x, y in zip(system, bare)]
     print(f"lockstep sim4_all, 4 processes: median {s:.0f} steps/s = {s / 1000:.2f}x real time "
           f"at 1 ms; bare transport limit median {b:.0f} steps/s; ratio of the medians "
-          f"{s / b:.2f}, per round {min(ratios):.2f} to {max(ratios):.2f} (targets: ratio >= "
+          f"{s / b:.2f}, per round {min(ratios):.2f} to {max(ratios):.2f} (median "
+          f"{statistics.median(ratios):.2f}; targets: ratio >= "
           f"0.8, >= 1.5x real time); with the Python RK4: median "
           f"{statistics.median(python_step):.0f} steps/s, ratio "
           f"{statistics.median(python_step) / b:.2f}; bring-up with its collector: median "
@@ -243,7 +248,7 @@ def realtime_rounds(scenario: str, seconds: float, periods: list[float],
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--steps", type=int, default=3000)
     parser.add_argument("--realtime-s", type=float, default=3.0)
     parser.add_argument("--realtime-periods", default="0.001,0.002",

@@ -54,10 +54,19 @@ static void advance(Law *law, const double g[4], double dt, double used[4]) {
   }
 }
 
+/* A LawOutput (a tuple subclass) holding values and saturated. Up to CPython 3.13 this is
+ * what tuple.__new__(LawOutput, ...) does itself (tuple_subtype_new: tp_alloc, then the
+ * items). Later versions may add fields to tuples (3.14 caches the hash), which only
+ * tuple.__new__ knows how to initialise, so they take that way. */
 static PyObject *output(Law *law, const double values[6], int saturated) {
   PyTypeObject *type = (PyTypeObject *)law->output_type;
-  PyObject *out = type->tp_alloc(type, 7);
+  PyObject *out;
   int i;
+#if PY_VERSION_HEX < 0x030E0000
+  out = type->tp_alloc(type, 7);
+#else
+  out = PyTuple_New(7);
+#endif
   if (out == NULL) {
     return NULL;
   }
@@ -70,6 +79,17 @@ static PyObject *output(Law *law, const double values[6], int saturated) {
     PyTuple_SET_ITEM(out, i, item);
   }
   PyTuple_SET_ITEM(out, 6, PyBool_FromLong(saturated));
+#if PY_VERSION_HEX >= 0x030E0000
+  {
+    PyObject *args = PyTuple_Pack(1, out);
+    Py_DECREF(out);
+    if (args == NULL) {
+      return NULL;
+    }
+    out = PyTuple_Type.tp_new(type, args, NULL);
+    Py_DECREF(args);
+  }
+#endif
   return out;
 }
 
