@@ -39,7 +39,13 @@ from adaptive_joint_ctrl.core.law import LAW_STEP_IMPLEMENTATIONS
 from adaptive_joint_ctrl.core.scenario import Scenario, load_scenario
 from adaptive_joint_ctrl.core.simulation import SimulationResult
 from adaptive_joint_ctrl.node_diagnostics import release_context
-from adaptive_joint_ctrl.qos import default_qos, reference_qos, telemetry_qos
+from adaptive_joint_ctrl.qos import (
+    MAX_RECORD_DEPTH,
+    TELEMETRY_DEPTH,
+    default_qos,
+    reference_qos,
+    telemetry_qos,
+)
 from adaptive_joint_ctrl.ros_params import (
     PLANT_NODE,
     REFERENCE_NODE,
@@ -337,7 +343,8 @@ def system_commands(scenario: Scenario, params_file: Path, timing_mode: str,
 
     ``realtime_priority`` (``SCHED_FIFO``, 0 for none) goes to the processes of the loop,
     the controllers and the plant; the reference generator only latches its horizons.
-    ``law_step`` is the controllers' ``law_step`` parameter.
+    ``law_step`` is the controllers' ``law_step`` parameter. A realtime run's record
+    writers keep the whole run (``record_depth``): see ``realtime_record_depth``.
     """
     missing = [n for n in ("reference_generator", "joint_controller", "plant_sim")
                if executable(n) is None]
@@ -345,19 +352,34 @@ def system_commands(scenario: Scenario, params_file: Path, timing_mode: str,
         raise FileNotFoundError(f"executables {missing} are not installed (pip install -e .)")
     commands = [(REFERENCE_NODE, node_command(executable("reference_generator"),
                                               REFERENCE_NODE, params_file))]
-    priority = ["-p", f"realtime_priority:={realtime_priority}"]
+    loop_params = ["-p", f"realtime_priority:={realtime_priority}"]
+    if timing_mode == "realtime":
+        loop_params += ["-p",
+                        f"record_depth:={realtime_record_depth(scenario.timing.n_steps)}"]
     for joint in scenario.joint_names:
         name = controller_node_name(joint)
         commands.append((name, node_command(
             executable("joint_controller"), name, params_file,
             ["-p", f"extra_subscribers:={extra_subscribers}", "-p", f"law_step:={law_step}",
-             *priority])))
+             *loop_params])))
     commands.append((PLANT_NODE, node_command(
         executable("plant_sim"), PLANT_NODE, params_file,
         ["-p", f"timing_mode:={timing_mode}", "-p", "autostart:=false",
          "-p", f"extra_subscribers:={extra_subscribers}",
-         "-p", f"ack_timeout:={FINISH_ACK_TIMEOUT_S}", *priority])))
+         "-p", f"ack_timeout:={FINISH_ACK_TIMEOUT_S}", *loop_params])))
     return commands
+
+
+def realtime_record_depth(n_steps: int) -> int:
+    """The record writers' depth in a realtime run of ``n_steps``: all of it, within
+    ``TELEMETRY_DEPTH`` and ``MAX_RECORD_DEPTH``.
+
+    A realtime loop does not wait for the collector or a recorder. Starved of CPU next to
+    a ``SCHED_FIFO`` loop, they fell more than the default 1000 steps behind, their
+    transport dropped samples, and the writer no longer held them to resend: 2 of 4
+    bring-ups lost 33 to 96 steps at 1000, none of 4 at 4000 (docs/performance.md).
+    """
+    return min(MAX_RECORD_DEPTH, max(TELEMETRY_DEPTH, n_steps + 1))
 
 
 def recorded_topics(joint_names: Sequence[str]) -> list[str]:

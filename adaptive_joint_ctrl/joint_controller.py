@@ -35,6 +35,8 @@ from adaptive_joint_ctrl.core.law import (
 )
 from adaptive_joint_ctrl.node_diagnostics import LogHistogram, NodeDiagnostics, spin_node
 from adaptive_joint_ctrl.qos import (
+    MAX_RECORD_DEPTH,
+    TELEMETRY_DEPTH,
     control_input_qos,
     control_loop_qos,
     reference_qos,
@@ -63,6 +65,9 @@ def node_params() -> tuple[RosParam, ...]:
         RosParam("extra_subscribers", 0, "readers (recorder, collector) of "
                  "/<joint>/controller_state, and of /<joint>/effort besides the plant, that "
                  "must have matched before the first answer", 0, 100, read_only=True),
+        RosParam("record_depth", TELEMETRY_DEPTH, "keep-last depth of the "
+                 "/<joint>/controller_state writer: how many steps a passive reader may "
+                 "fall behind without a loss", 1, MAX_RECORD_DEPTH, read_only=True),
     )
 
 
@@ -108,7 +113,7 @@ class JointControllerNode(Node):
         self._effort_buffer = conversions.EffortBuffer(self.joint)
         self._state_buffer = conversions.ControllerStateBuffer()
         self._state_pub = self.create_publisher(
-            JointState, f"/{self.joint}/controller_state", telemetry_qos())
+            JointState, f"/{self.joint}/controller_state", telemetry_qos(own["record_depth"]))
         self.create_subscription(JointState, f"/{self.joint}/joint_state", self._on_state,
                                  control_input_qos())
         self.create_subscription(JointTrajectory, f"/{self.joint}/reference",

@@ -10,7 +10,10 @@ Every publisher is reliable, so the ``ros2 topic echo`` / ``ros2 topic hz`` defa
   ``/applied_effort``): reliable, volatile, keep-last ``TELEMETRY_DEPTH``. In lockstep the
   plant never has more than one step in flight to the controllers, so the depth only
   matters to passive readers (a bag recorder, the bring-up's collector): it lets them fall
-  that many steps behind without a loss. Such a reader of the control-loop topics keeps
+  that many steps behind without a loss. The writers' depth is the plant's and the
+  controllers' ``record_depth`` parameter; a realtime bring-up sets it to the whole run
+  (up to ``MAX_RECORD_DEPTH``), since a reader starved of CPU next to a ``SCHED_FIFO``
+  loop lost samples at 1000 (docs/performance.md). Such a reader of the control-loop topics keeps
   the same depth in its own history, so its callbacks can lag as far; the writer's 100
   only bound how far back a sample its transport dropped can be resent. For a slower
   reader the plant offers back-pressure (``ack_every_steps``, off by
@@ -34,6 +37,9 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 # 1 s of 1 kHz steps: a reader this far behind the loop still loses nothing. Deeper
 # histories measurably slow every publish (docs/performance.md).
 TELEMETRY_DEPTH = 1000
+# The most a record writer keeps when a run asks for more (record_depth parameters): a
+# minute at 1 kHz, a few tens of MB of history per writer at most.
+MAX_RECORD_DEPTH = 60_000
 # Measured: at a depth of 1000 the 1 kHz loop missed a deadline every ~683 steps, at the
 # same steps in every run; at 10 and at 100 it did not (docs/performance.md). Our reading:
 # a reliable volatile writer frees the samples every reader has acknowledged, readers
@@ -49,9 +55,10 @@ def _reliable(depth: int, durability: DurabilityPolicy = DurabilityPolicy.VOLATI
                       reliability=ReliabilityPolicy.RELIABLE, durability=durability)
 
 
-def telemetry_qos() -> QoSProfile:
-    """Per-step state, effort and controller-state topics."""
-    return _reliable(TELEMETRY_DEPTH)
+def telemetry_qos(depth: int = TELEMETRY_DEPTH) -> QoSProfile:
+    """Per-step state, effort and controller-state topics; ``depth`` is the writers'
+    ``record_depth`` parameter where a node has one."""
+    return _reliable(depth)
 
 
 def control_loop_qos() -> QoSProfile:

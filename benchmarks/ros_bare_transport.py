@@ -8,7 +8,10 @@ Roles, each its own process::
     python benchmarks/ros_bare_transport.py controller JOINT
 
 A leading ``--realtime-priority N`` puts every thread of the role's process under
-``SCHED_FIFO`` at ``N``, as the nodes' ``realtime_priority`` parameter does.
+``SCHED_FIFO`` at ``N``, as the nodes' ``realtime_priority`` parameter does, and
+``--record-depth N`` sets the depth of the record writers (``/joint_states``,
+``/applied_effort``, ``/disturbance``, ``/<joint>/controller_state``), as the nodes'
+``record_depth`` does (a realtime bring-up sets it to the run's length).
 
 ``plant`` is lockstep: it publishes the next state as soon as every joint answered.
 ``plant-realtime`` publishes on a steady wall-clock timer, as plant_sim's realtime mode,
@@ -35,6 +38,7 @@ from adaptive_joint_ctrl.conversions import JointState
 from adaptive_joint_ctrl.core.law import LawOutput
 from adaptive_joint_ctrl.node_diagnostics import LogHistogram
 from adaptive_joint_ctrl.qos import (
+    TELEMETRY_DEPTH,
     clock_qos,
     control_input_qos,
     control_loop_qos,
@@ -45,17 +49,19 @@ from adaptive_joint_ctrl.qos import (
 class BarePlant:
     """The plant's publishers and buffers, filled the way plant_sim fills them."""
 
-    def __init__(self, node: Node, joints: list[str], period_ns: int) -> None:
+    def __init__(self, node: Node, joints: list[str], period_ns: int,
+                 record_depth: int = TELEMETRY_DEPTH) -> None:
         self.joints = joints
         self.period_ns = period_ns
         self.step = 0
         self._zeros = [0.0] * len(joints)
         self.joint_pubs = [node.create_publisher(JointState, f"/{j}/joint_state",
                                                  control_loop_qos()) for j in joints]
-        self._states = node.create_publisher(JointState, "/joint_states", telemetry_qos())
+        record_qos = telemetry_qos(record_depth)
+        self._states = node.create_publisher(JointState, "/joint_states", record_qos)
         self._clock = node.create_publisher(conversions.Clock, "/clock", clock_qos())
-        self._applied = node.create_publisher(JointState, "/applied_effort", telemetry_qos())
-        self._disturbance = node.create_publisher(JointState, "/disturbance", telemetry_qos())
+        self._applied = node.create_publisher(JointState, "/applied_effort", record_qos)
+        self._disturbance = node.create_publisher(JointState, "/disturbance", record_qos)
         self._joint_buffers = [conversions.JointStateBuffer((j,)) for j in joints]
         self._states_buffer = conversions.JointStateBuffer(joints)
         self._applied_buffer = conversions.JointStateBuffer(joints, ("effort",))
@@ -129,9 +135,10 @@ def run_plant(n_steps: int, joints: list[str]) -> None:
     report(n_steps, time.monotonic() - started, time.process_time() - started_cpu)
 
 
-def run_plant_realtime(n_ticks: int, period_s: float, joints: list[str]) -> None:
+def run_plant_realtime(n_ticks: int, period_s: float, joints: list[str],
+                       record_depth: int) -> None:
     node = rclpy.create_node("bare_plant")
-    plant = BarePlant(node, joints, int(round(period_s * 1e9)))
+    plant = BarePlant(node, joints, int(round(period_s * 1e9)), record_depth)
     answered: set[str] = set()
     latency = LogHistogram()
     misses = [0]
@@ -184,10 +191,11 @@ def report(steps: int, wall_s: float, cpu_s: float, extra: dict | None = None) -
     print(" ".join(f"{k}={v}" for k, v in values.items()), flush=True)
 
 
-def run_controller(joint: str) -> None:
+def run_controller(joint: str, record_depth: int) -> None:
     node = rclpy.create_node(f"bare_{joint}_controller")
     effort = node.create_publisher(JointState, f"/{joint}/effort", control_loop_qos())
-    state = node.create_publisher(JointState, f"/{joint}/controller_state", telemetry_qos())
+    state = node.create_publisher(JointState, f"/{joint}/controller_state",
+                                  telemetry_qos(record_depth))
     out = LawOutput(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False)
     effort_buffer = conversions.EffortBuffer(joint)
     state_buffer = conversions.ControllerStateBuffer()
@@ -207,9 +215,15 @@ def run_controller(joint: str) -> None:
 
 def main() -> None:
     args = sys.argv[1:]
-    priority = 0
-    if args[0] == "--realtime-priority":
-        priority, args = int(args[1]), args[2:]
+    priority, record_depth = 0, TELEMETRY_DEPTH
+    while args[0].startswith("--"):
+        if args[0] == "--realtime-priority":
+            priority = int(args[1])
+        elif args[0] == "--record-depth":
+            record_depth = int(args[1])
+        else:
+            raise SystemExit(f"unknown option {args[0]}")
+        args = args[2:]
     rclpy.init()
     if priority:
         scheduling.set_fifo_priority(priority)  # threads created later inherit it
@@ -217,9 +231,9 @@ def main() -> None:
         if args[0] == "plant":
             run_plant(int(args[1]), args[2:])
         elif args[0] == "plant-realtime":
-            run_plant_realtime(int(args[1]), float(args[2]), args[3:])
+            run_plant_realtime(int(args[1]), float(args[2]), args[3:], record_depth)
         else:
-            run_controller(args[1])
+            run_controller(args[1], record_depth)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass  # stopped by the benchmark (SIGINT or SIGTERM)
     finally:

@@ -24,7 +24,14 @@ from pathlib import Path
 import numpy as np
 
 from adaptive_joint_ctrl import conversions, scheduling
-from adaptive_joint_ctrl.bringup import BringUp, Child, start_child, stop_children, system_commands
+from adaptive_joint_ctrl.bringup import (
+    BringUp,
+    Child,
+    realtime_record_depth,
+    start_child,
+    stop_children,
+    system_commands,
+)
 from adaptive_joint_ctrl.core.law import (
     AdaptiveLawConfig,
     JointSample,
@@ -47,6 +54,8 @@ def bare_limit(n_steps: int, joints: list[str], period_s: float | None = None,
     script = [sys.executable, str(HERE / "ros_bare_transport.py")]
     if realtime_priority:
         script += ["--realtime-priority", str(realtime_priority)]
+    if period_s is not None:  # as the bring-up sets the nodes' record_depth
+        script += ["--record-depth", str(realtime_record_depth(n_steps))]
     children = [Child(j, subprocess.Popen([*script, "controller", j]),
                       Path(os.devnull)) for j in joints]
     role = ["plant", str(n_steps)] if period_s is None else [
@@ -234,11 +243,15 @@ def realtime_rounds(scenario: str, seconds: float, periods: list[float],
     # whose in-node compute time is the least disturbed: the last, under SCHED_FIFO.
     runs = [(priority, "auto") for priority in priorities] + [(priorities[-1], "python")]
     for priority, law_step in runs:
-        rt = system_run(scenario, seconds, "realtime", priority, law_step)
         policy = f"SCHED_FIFO {priority}" if priority else "default scheduler"
-        steps = sorted({v for k, v in rt.items() if k.endswith("law_step")})
-        print(f"realtime 1 kHz {scenario} through the bring-up (+ collector), {policy}, "
-              f"{'/'.join(steps)} law step: "
+        label = f"realtime 1 kHz {scenario} through the bring-up (+ collector), {policy}"
+        try:
+            rt = system_run(scenario, seconds, "realtime", priority, law_step)
+        except RuntimeError as failed:  # a figure of its own: say it, and go on
+            print(f"{label}, law_step {law_step}: the bring-up failed: {failed}", flush=True)
+            continue
+        steps = sorted({v for k, v in rt.items() if k.endswith("controller law_step")})
+        print(f"{label}, {'/'.join(steps)} law step: "
               f"{rt['steps']} steps, state {rt.get('state')}, deadline misses "
               f"{rt['deadline_misses']} (rate {rt['deadline_miss_rate']}), latency "
               f"p50/p99/max {rt['latency_us_p50']}/{rt['latency_us_p99']}/"

@@ -38,6 +38,8 @@ from adaptive_joint_ctrl.core.scenario import disturbance_from_dict
 from adaptive_joint_ctrl.core.simulation import DIVERGENCE_SPEED_RAD_S, PlantStepper
 from adaptive_joint_ctrl.node_diagnostics import LogHistogram, NodeDiagnostics, spin_node
 from adaptive_joint_ctrl.qos import (
+    MAX_RECORD_DEPTH,
+    TELEMETRY_DEPTH,
     clock_qos,
     control_input_qos,
     control_loop_qos,
@@ -115,6 +117,10 @@ def base_params() -> tuple[RosParam, ...]:
         RosParam("extra_subscribers", 0, "readers (recorder, collector) /joint_states, "
                  "/applied_effort and /disturbance must have matched before the first step",
                  0, 100),
+        RosParam("record_depth", TELEMETRY_DEPTH, "keep-last depth of the /joint_states, "
+                 "/applied_effort and /disturbance writers: how many steps a passive reader "
+                 "(recorder, collector) may fall behind without a loss", 1, MAX_RECORD_DEPTH,
+                 read_only=True),
         RosParam("ack_every_steps", 0, "lockstep back-pressure: every so many steps wait "
                  "until all readers acknowledged /joint_states; 0 = off", 0, 10**6),
         RosParam("ack_timeout", 1.0, "bound of one back-pressure wait, s", 1e-3, 60.0),
@@ -218,13 +224,12 @@ class PlantSimNode(Node):
 
     def _create_interfaces(self) -> None:
         self._clock_pub = self.create_publisher(conversions.Clock, "/clock", clock_qos())
-        self._states_pub = self.create_publisher(JointState, "/joint_states", telemetry_qos())
+        record_qos = telemetry_qos(self._cfg["record_depth"])
+        self._states_pub = self.create_publisher(JointState, "/joint_states", record_qos)
         self._joint_pubs = [self.create_publisher(JointState, f"/{j}/joint_state",
                                                   control_loop_qos()) for j in self.joint_names]
-        self._applied_pub = self.create_publisher(JointState, "/applied_effort",
-                                                  telemetry_qos())
-        self._disturbance_pub = self.create_publisher(JointState, "/disturbance",
-                                                      telemetry_qos())
+        self._applied_pub = self.create_publisher(JointState, "/applied_effort", record_qos)
+        self._disturbance_pub = self.create_publisher(JointState, "/disturbance", record_qos)
         self._effort_subs = [
             self.create_subscription(JointState, f"/{j}/effort",
                                      lambda msg, j=j: self._on_effort(j, msg),

@@ -5,15 +5,25 @@ from __future__ import annotations
 
 import time
 
+import pytest
 import rclpy.experimental
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
 from adaptive_joint_ctrl import conversions
-from adaptive_joint_ctrl.bringup import RunCollector, RunRecord, call_trigger
+from adaptive_joint_ctrl.bringup import (
+    BringUp,
+    RunCollector,
+    RunRecord,
+    build_parser,
+    call_trigger,
+    system_commands,
+)
 from adaptive_joint_ctrl.conversions import JointState
+from adaptive_joint_ctrl.core.scenario import load_scenario
 from adaptive_joint_ctrl.node_diagnostics import release_context
 from adaptive_joint_ctrl.qos import telemetry_qos
+from adaptive_joint_ctrl.ros_params import PLANT_NODE, controller_node_name
 from adaptive_joint_ctrl.testing import new_context, spin_until
 
 PERIOD_NS = 1_000_000
@@ -168,3 +178,23 @@ def test_the_bring_up_gives_up_on_a_record_that_stopped_growing(tmp_path, monkey
     idle = SimpleNamespace(spin_once=spin_once)
     with pytest.raises(RuntimeError, match=r"stopped growing .*1 of 5 steps on /joint_states"):
         runner._wait_for_record(idle, collector)
+
+
+def test_the_law_step_reaches_every_controller_command(tmp_path):
+    scenario = load_scenario("sim4_all")
+    commands = dict(system_commands(scenario, tmp_path / "params.yaml", "lockstep", 0,
+                                    law_step="python"))
+    for joint in scenario.joint_names:
+        assert "law_step:=python" in commands[controller_node_name(joint)]
+    assert not any(part.startswith("law_step") for part in commands[PLANT_NODE])
+    # Lockstep keeps the default record depth; realtime asks for the whole run.
+    assert not any(part.startswith("record_depth") for part in commands[PLANT_NODE])
+    realtime = dict(system_commands(scenario, tmp_path / "params.yaml", "realtime", 0))
+    for name in (PLANT_NODE, *map(controller_node_name, scenario.joint_names)):
+        assert "record_depth:=3001" in realtime[name], name
+    defaults = dict(system_commands(scenario, tmp_path / "params.yaml", "lockstep", 0))
+    assert "law_step:=auto" in defaults[controller_node_name("shoulder")]
+    assert build_parser().parse_args(["sim4_all", "--law-step", "python"]).law_step == "python"
+    assert BringUp(scenario, tmp_path, law_step="compiled").law_step == "compiled"
+    with pytest.raises(ValueError, match="--law-step"):
+        BringUp(scenario, tmp_path, law_step="numba")

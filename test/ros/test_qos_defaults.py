@@ -68,3 +68,23 @@ def _reference(scenario):
 
     return reference_msg("shoulder", 0, [0, scenario.timing.control_period_ns],
                          [ReferenceSample(0.0, 0.0, 0.0)] * 2)
+
+
+def test_record_writers_keep_what_record_depth_asks(context):
+    """A realtime bring-up sizes the record writers to the run (bringup.realtime_record_depth);
+    the loop's writers keep their short history."""
+    from adaptive_joint_ctrl.bringup import realtime_record_depth
+    from adaptive_joint_ctrl.qos import CONTROL_LOOP_DEPTH, MAX_RECORD_DEPTH, TELEMETRY_DEPTH
+
+    assert realtime_record_depth(3000) == 3001
+    assert realtime_record_depth(10) == TELEMETRY_DEPTH
+    assert realtime_record_depth(10**7) == MAX_RECORD_DEPTH
+    scenario = load_scenario("sim1_p1", {"timing.duration_s": 0.2})
+    nodes = scenario_nodes(scenario, context, {"plant_sim": {"record_depth": 3001},
+                                               "shoulder_controller": {"record_depth": 3001}})
+    plant, controller = nodes["plant_sim"], nodes["shoulder_controller"]
+    for pub in (plant._states_pub, plant._applied_pub, plant._disturbance_pub,
+                controller._state_pub):
+        assert pub.qos_profile.depth == 3001, pub.topic_name
+    assert nodes["elbow_controller"]._state_pub.qos_profile.depth == TELEMETRY_DEPTH
+    assert all(pub.qos_profile.depth == CONTROL_LOOP_DEPTH for pub in plant._joint_pubs)
