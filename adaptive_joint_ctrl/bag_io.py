@@ -517,15 +517,16 @@ def read_run(bag_path: str | os.PathLike[str], scenario: str | None = None
     """Read the bag of a run into a ``SimulationResult`` (one row per control step).
 
     Joint names come from ``/joint_states``. A row is a ``/joint_states`` stamp ``t_k``
-    for which every joint's ``/<joint>/effort`` answer is in the bag (the run's last
-    state, which no controller answered, is not a row). Per joint:
+    for which every joint's effort answer is in the bag (the run's last state, which no
+    controller answered, is not a row). Per joint:
 
     - ``theta``, ``thetadot`` from ``/joint_states``;
     - ``applied_effort`` from ``/applied_effort`` (stamped ``t_k``, the torque held over
       step k); without that topic, from the ``effort`` field of the state at ``t_{k+1}``
       (NaN for the last row);
     - ``external_torque`` from ``/disturbance`` (NaN without it);
-    - ``effort`` from ``/<joint>/effort``;
+    - ``effort`` from ``/<joint>/effort``, or where a step's is missing from the
+      ``effort`` entry of ``/<joint>/controller_state`` (the same value);
     - ``theta_r``, ``thetadot_r`` from ``/<joint>/reference`` (the point whose absolute
       time is ``t_k``), else from ``/<joint>/controller_state`` as ``theta + e``;
     - ``r`` and the gains from ``/<joint>/controller_state`` (NaN where absent);
@@ -549,13 +550,7 @@ def read_run(bag_path: str | os.PathLike[str], scenario: str | None = None
     names = _joint_names(path)
     messages = read_messages(path, _run_topics(names))
     states = _by_stamp(messages[JOINT_STATES_TOPIC], JOINT_STATES_TOPIC)
-    efforts = {}
-    for name in names:
-        topic = joint_topic(name, "effort")
-        if not messages[topic]:
-            raise BagError(f"bag {path} has no messages on {topic}: no controller of joint "
-                           f"{name!r} was recorded")
-        efforts[name] = _by_stamp(messages[topic], topic)
+    efforts = {name: _answered_efforts(path, messages, name) for name in names}
     stamps = sorted(s for s in states if all(s in efforts[n] for n in names))
     if not stamps:
         raise BagError(f"bag {path}: no {JOINT_STATES_TOPIC} stamp has an effort of every "
@@ -571,6 +566,29 @@ def read_run(bag_path: str | os.PathLike[str], scenario: str | None = None
                             event_times=event_times_of(named) if named else [],
                             diverged_at_s=_diverged_at(messages[DIAGNOSTICS_TOPIC], stamps),
                             **columns)
+
+
+def _answered_efforts(path: Path, messages: Mapping[str, list], name: str
+                      ) -> dict[int, float]:
+    """A joint controller's effort (N m) by the stamp it answers: its ``/<joint>/effort``,
+    else the ``effort`` entry of its ``/<joint>/controller_state`` at that stamp, which
+    it publishes with the same value. A recorder that fell behind a realtime loop loses
+    the first (its writer keeps 100 samples) and keeps the second (its writer can keep
+    the whole run, ``record_depth``)."""
+    topic, ctrl_topic = joint_topic(name, "effort"), joint_topic(name, "controller_state")
+    if not messages[topic]:
+        raise BagError(f"bag {path} has no messages on {topic}: no controller of joint "
+                       f"{name!r} was recorded")
+    from_state = {stamp: value for stamp, msg in _by_stamp(messages[ctrl_topic],
+                                                           ctrl_topic).items()
+                  if not math.isnan(value := _named_value(msg, "position", "effort"))}
+    answers = {stamp: _named_value(msg, "effort", name)
+               for stamp, msg in _by_stamp(messages[topic], topic).items()}
+    taken = len(from_state.keys() - answers.keys())
+    if taken:
+        LOGGER.info("%s: %d steps missing from %s take their effort from %s", path, taken,
+                    topic, ctrl_topic)
+    return {**from_state, **answers}
 
 
 def _diverged_at(diagnostics: Sequence[tuple[int, Any]], stamps: Sequence[int]
@@ -618,7 +636,7 @@ def event_times_of(scenario_name: str) -> list[tuple[float, str]]:
 
 
 def _run_columns(path: Path, names: Sequence[str], messages: Mapping[str, list],
-                 states: Mapping[int, Any], efforts: Mapping[str, Mapping[int, Any]],
+                 states: Mapping[int, Any], efforts: Mapping[str, Mapping[int, float]],
                  stamps: Sequence[int]) -> dict[str, np.ndarray]:
     shape = (len(stamps), len(names))
     cols = {c: np.full(shape, math.nan) for c in (
@@ -636,7 +654,7 @@ def _run_columns(path: Path, names: Sequence[str], messages: Mapping[str, list],
             state = states[stamp]
             cols["theta"][k, j] = _named_value(state, "position", name)
             cols["thetadot"][k, j] = _named_value(state, "velocity", name)
-            cols["effort"][k, j] = _named_value(efforts[name][stamp], "effort", name)
+            cols["effort"][k, j] = efforts[name][stamp]
             if applied:
                 if stamp in applied:
                     cols["applied_effort"][k, j] = _named_value(applied[stamp], "effort", name)

@@ -95,6 +95,34 @@ def test_rows_follow_stamps_not_arrival_order(offline: SimulationResult, tmp_pat
     assert np.all(np.isnan(back.k_p)), "a value missing from controller_state is NaN"
 
 
+def test_an_effort_lost_by_the_recorder_comes_from_controller_state(
+        offline: SimulationResult, run_bag: Path, tmp_path: Path) -> None:
+    """As a realtime bag under SCHED_FIFO can hold it: most /<joint>/effort samples lost,
+    /<joint>/controller_state (the same effort, a deeper writer) complete. Every step is
+    still a row, with the effort the controller sent."""
+    from adaptive_joint_ctrl.bag_io import open_bag, open_writer
+
+    bag = tmp_path / "lossy"
+    writer = open_writer(bag)
+    with open_bag(run_bag) as reader:
+        conns = {c.id: writer.add_connection(c.topic, c.msgtype, typestore=reader.typestore,
+                                             offered_qos_profiles=c.ext.offered_qos_profiles)
+                 for c in reader.connections}
+        seen = {c.id: 0 for c in reader.connections}
+        for connection, timestamp, raw in reader.messages():
+            seen[connection.id] += 1
+            if connection.topic.endswith("/effort") and seen[connection.id] % 3:
+                continue  # two of three answers lost
+            writer.write(conns[connection.id], timestamp, raw)
+    writer.close()
+    counts = {t.name: t.count for t in list_topics(bag)}
+    assert counts["/shoulder/effort"] < 0.4 * len(offline.t)
+    back = read_run(bag, "sim4_all")
+    assert len(back.t) == len(offline.t)
+    assert_allclose(back.effort, offline.effort, rtol=0, atol=0)
+    assert_allclose(back.k_i, offline.k_i, rtol=0, atol=0)
+
+
 def test_missing_topics_are_named(offline: SimulationResult, tmp_path: Path) -> None:
     no_states = tmp_path / "no_states"
     write_simulation_bag(offline, no_states, topics=["/shoulder/effort", "/clock"])
