@@ -337,7 +337,9 @@ class ReferenceHorizon:
             raise ValueError("horizon instants must be strictly increasing")
         self.times_ns = list(times_ns)
         self.samples = list(samples)
-        self._index = {t: i for i, t in enumerate(self.times_ns)}
+        # The stored points by instant: a caller on a hot path can take an exact point
+        # with one dict lookup, without lookup's Python frame.
+        self.points: dict[int, ReferenceSample] = dict(zip(self.times_ns, self.samples))
 
     @property
     def first_ns(self) -> int:
@@ -349,9 +351,9 @@ class ReferenceHorizon:
 
     def lookup(self, t_ns: int) -> ReferenceSample | None:
         """The reference at ``t_ns``: exact, interpolated, or None outside the horizon."""
-        i = self._index.get(t_ns)
-        if i is not None:
-            return self.samples[i]
+        point = self.points.get(t_ns)
+        if point is not None:
+            return point
         if t_ns < self.times_ns[0] or t_ns > self.times_ns[-1]:
             return None
         hi = bisect.bisect_right(self.times_ns, t_ns)

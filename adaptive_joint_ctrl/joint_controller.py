@@ -297,7 +297,12 @@ class JointControllerNode(Node):
         # The CPU clock outside the wall window: reading it is a system call (no vDSO).
         cpu_started = time.thread_time_ns()
         started = time.perf_counter_ns()
-        ref = None if self._horizon is None else self._horizon.lookup(sample.stamp_ns)
+        # No Python frame from here to the law where it can be helped: each costs several
+        # us when the caches are cold, as they are in a loaded node (docs/performance.md).
+        # So an exact point straight from the dict, 1.0 without calling _inertia, and the
+        # JointSample by tuple.__new__ (the namedtuple's own __new__ is a Python function).
+        ref = None if self._horizon is None else (
+            self._horizon.points.get(sample.stamp_ns) or self._horizon.lookup(sample.stamp_ns))
         if ref is None or self._effort_pub is None:
             self.diagnostics.bad_input(
                 MISSING_REFERENCE, f"no reference at {sample.stamp_ns} ns; no effort sent")
@@ -305,12 +310,13 @@ class JointControllerNode(Node):
         if self._readers_timer is not None:
             self._held_for_readers = sample
             return
-        inertia = self._inertia(sample.stamp_ns)
+        inertia = 1.0 if self._estimate is None else self._inertia(sample.stamp_ns)
         if inertia is None:
             self._pending = sample
             return
-        out = self._law.compute(JointSample(sample.position, sample.velocity, ref.position,
-                                            ref.velocity, ref.acceleration, inertia), self._dt)
+        out = self._law.compute(tuple.__new__(JointSample, (
+            sample.position, sample.velocity, ref.position, ref.velocity, ref.acceleration,
+            inertia)), self._dt)
         elapsed_ns = time.perf_counter_ns() - started
         cpu_ns = time.thread_time_ns() - cpu_started
         self._compute_ns.add(elapsed_ns)
