@@ -240,8 +240,10 @@ def realtime_rounds(scenario: str, seconds: float, periods: list[float],
                                four_processes(scenario, seconds, "realtime", period,
                                               realtime_priority=priority)), flush=True)
     # The Python law once, beside the default (compiled where built), in the bring-up
-    # whose in-node compute time is the least disturbed: the last, under SCHED_FIFO.
-    runs = [(priority, "auto") for priority in priorities] + [(priorities[-1], "python")]
+    # whose in-node compute time is the least disturbed: the last, under SCHED_FIFO; then
+    # the default again, since the machine drifts between runs (A-B-A).
+    runs = [(priority, "auto") for priority in priorities] + [
+        (priorities[-1], "python"), (priorities[-1], "auto")]
     for priority, law_step in runs:
         policy = f"SCHED_FIFO {priority}" if priority else "default scheduler"
         label = f"realtime 1 kHz {scenario} through the bring-up (+ collector), {policy}"
