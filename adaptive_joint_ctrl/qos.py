@@ -38,7 +38,9 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 # histories measurably slow every publish (docs/performance.md).
 TELEMETRY_DEPTH = 1000
 # The most a record writer keeps when a run asks for more (record_depth parameters): a
-# minute at 1 kHz, a few tens of MB of history per writer at most.
+# minute at 1 kHz. Fast DDS allocates the history as samples arrive (a plant's resident
+# size at start-up was the same at 60 000 as at 1000), so a short run costs only what it
+# holds.
 MAX_RECORD_DEPTH = 60_000
 # Measured: at a depth of 1000 the 1 kHz loop missed a deadline every ~683 steps, at the
 # same steps in every run; at 10 and at 100 it did not (docs/performance.md). Our reading:
