@@ -32,7 +32,7 @@ from rclpy.task import Future
 from std_srvs.srv import Trigger
 
 from adaptive_joint_ctrl import conversions, scheduling
-from adaptive_joint_ctrl.bag_io import SCENARIO_KEY
+from adaptive_joint_ctrl.bag_io import SCENARIO_KEY, step_times_s
 from adaptive_joint_ctrl.bag_record import MATCHED_LINE
 from adaptive_joint_ctrl.conversions import BadInput, DiagnosticArray, JointState, JointTrajectory
 from adaptive_joint_ctrl.core.law import LAW_STEP_IMPLEMENTATIONS
@@ -152,7 +152,7 @@ def result_from_record(record: RunRecord, scenario: Scenario) -> SimulationResul
     diverged = record.plant_final_step * period_s if record.plant_state == "diverged" else None
     return SimulationResult(
         scenario=scenario.name, joint_names=names,
-        t=np.array(stamps, dtype=float) / conversions.NS_PER_S,
+        t=step_times_s(stamps),
         event_times=scenario.schedule().event_times(), diverged_at_s=diverged, **columns)
 
 

@@ -40,6 +40,7 @@ def test_lockstep_parity_in_one_process(name, duration, context, executor):
     assert {nodes[controller_node_name(j)].law_step for j in scenario.joint_names} == {
         default_step}
     assert len(online.t) == len(offline.t) == scenario.timing.n_steps
+    assert_allclose(online.t, offline.t, rtol=0, atol=0)  # k * period, as offline
     assert_allclose(online.theta, offline.theta, rtol=0, atol=1e-9)
     assert_allclose(online.thetadot, offline.thetadot, rtol=0, atol=1e-7)
     assert_allclose(online.effort, offline.effort, rtol=1e-9, atol=1e-9)

@@ -48,10 +48,17 @@ def test_bringup_cli_writes_outputs(domain_id, tmp_path):
     assert proc.returncode == 0, proc.stderr + proc.stdout
     assert "| sim1_p1 | shoulder |" in proc.stdout
     metrics = json.loads((out / "metrics.json").read_text())
-    offline = simulate(load_scenario("sim1_p1", {"timing.duration_s": 0.3})).metrics()
+    offline_result = simulate(load_scenario("sim1_p1", {"timing.duration_s": 0.3}))
+    offline = offline_result.metrics()
     assert_allclose(metrics["joints"]["elbow"]["max_abs_error_rad"],
                     offline["elbow"].max_abs_error_rad, rtol=1e-9)
     assert (out / "timeseries.csv").is_file() and (out / "figure.png").is_file()
+    # The same files as the offline runner's, byte for byte: the controllers' compiled
+    # law against the offline Python one, and the step times k * period.
+    from adaptive_joint_ctrl.tools.run_output import write_run_outputs
+    written = write_run_outputs(offline_result, tmp_path / "offline")
+    for name in ("timeseries.csv", "metrics.json"):
+        assert (out / name).read_bytes() == (written[name.split(".")[0]]).read_bytes(), name
     assert (out / "params.yaml").is_file()
 
 
