@@ -33,6 +33,7 @@ reproduce: $(STAMP)
 
 benchmark: $(STAMP)
 	$(PY) benchmarks/core_benchmark.py
+	$(PY) benchmarks/node_overhead.py
 	$(PY) benchmarks/platform_floor.py
 	$(PY) benchmarks/ros_lockstep_benchmark.py
 

@@ -91,6 +91,38 @@ class BarePlant:
         self.publish_inputs()
         self.publish_records(self.step * self.period_ns, None)
 
+    def lockstep_effort(self, joint: str, answered: set[str], n_steps: int) -> None:
+        """One joint's effort arrived (lockstep): once every joint answered, the next
+        state (unless that was step ``n_steps``) and this step's records, as plant_sim
+        publishes them."""
+        answered.add(joint)
+        if len(answered) < len(self.joints):
+            return
+        answered.clear()
+        stamp = self.step * self.period_ns
+        self.step += 1
+        if self.step < n_steps:
+            self.publish_state()
+        self.publish_records(None, stamp)
+
+
+class BareController:
+    """A controller's publishers and buffers, answering each state at once."""
+
+    def __init__(self, node: Node, joint: str, record_depth: int = TELEMETRY_DEPTH) -> None:
+        self._effort = node.create_publisher(JointState, f"/{joint}/effort",
+                                             control_loop_qos())
+        self._state = node.create_publisher(JointState, f"/{joint}/controller_state",
+                                            telemetry_qos(record_depth))
+        self._out = LawOutput(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False)
+        self._effort_buffer = conversions.EffortBuffer(joint)
+        self._state_buffer = conversions.ControllerStateBuffer()
+
+    def on_state(self, msg: JointState) -> None:
+        stamp = conversions.time_to_ns(msg.header.stamp)
+        self._effort.publish(self._effort_buffer.effort(stamp, 0.0))
+        self._state.publish(self._state_buffer.state(stamp, 0.0, 0.0, self._out))
+
 
 def subscribe_efforts(node: Node, joints: list[str], on_effort: Callable) -> list:
     return [node.create_subscription(JointState, f"/{j}/effort",
@@ -111,19 +143,8 @@ def run_plant(n_steps: int, joints: list[str]) -> None:
     node = rclpy.create_node("bare_plant")
     plant = BarePlant(node, joints, 1_000_000)
     got: set[str] = set()
-
-    def on_effort(joint: str, _msg) -> None:
-        got.add(joint)
-        if len(got) < len(joints):
-            return
-        got.clear()
-        stamp = plant.step * plant.period_ns
-        plant.step += 1
-        if plant.step < n_steps:
-            plant.publish_state()
-        plant.publish_records(None, stamp)
-
-    subs = subscribe_efforts(node, joints, on_effort)
+    subs = subscribe_efforts(node, joints,
+                             lambda joint, _msg: plant.lockstep_effort(joint, got, n_steps))
     executor = rclpy.experimental.EventsExecutor()
     executor.add_node(node)
     wait_for_graph(executor, subs, plant.joint_pubs)
@@ -193,19 +214,8 @@ def report(steps: int, wall_s: float, cpu_s: float, extra: dict | None = None) -
 
 def run_controller(joint: str, record_depth: int) -> None:
     node = rclpy.create_node(f"bare_{joint}_controller")
-    effort = node.create_publisher(JointState, f"/{joint}/effort", control_loop_qos())
-    state = node.create_publisher(JointState, f"/{joint}/controller_state",
-                                  telemetry_qos(record_depth))
-    out = LawOutput(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False)
-    effort_buffer = conversions.EffortBuffer(joint)
-    state_buffer = conversions.ControllerStateBuffer()
-
-    def on_state(msg) -> None:
-        stamp = conversions.time_to_ns(msg.header.stamp)
-        effort.publish(effort_buffer.effort(stamp, 0.0))
-        state.publish(state_buffer.state(stamp, 0.0, 0.0, out))
-
-    node.create_subscription(JointState, f"/{joint}/joint_state", on_state,
+    controller = BareController(node, joint, record_depth)
+    node.create_subscription(JointState, f"/{joint}/joint_state", controller.on_state,
                              control_input_qos())
     executor = rclpy.experimental.EventsExecutor()
     executor.add_node(node)

@@ -1,0 +1,181 @@
+"""What the nodes' own Python adds per control step over the bare transport, hot, in
+this process: the part of the lockstep ratio that is ours to cut.
+
+    .venv/bin/python benchmarks/node_overhead.py [--steps 20000] [--repeats 5]
+
+The multi-process figures (``ros_lockstep_benchmark.py``) move with the machine by up
+to 40 % between two runs a minute apart; this one leaves out the deliveries and the
+wake-ups, which both sides share, and times the rest. It calls each node's subscription
+callbacks directly, as its executor would, with the messages the transport would have
+delivered:
+
+- the plant: ``plant_sim`` on ``sim4_all`` against ``ros_bare_transport.BarePlant``,
+  one step = every joint's effort, then the next state and the step's records
+  (published, to no reader);
+- a controller: ``joint_controller`` for the shoulder (thesis law, both law steps)
+  against ``BareController``, one step = one state answered with an effort and a
+  controller state.
+
+Prints the best of ``--repeats`` in us per step and what the node adds (no assertions;
+docs/performance.md). In place, loaded, the same Python costs several times more: its
+caches are cold there.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import rclpy
+import rclpy.experimental
+from rclpy.context import Context
+from rclpy.node import Node
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from ros_bare_transport import BareController, BarePlant  # noqa: E402
+
+from adaptive_joint_ctrl import conversions  # noqa: E402
+from adaptive_joint_ctrl.conversions import JointState  # noqa: E402
+from adaptive_joint_ctrl.core.law import compiled_law_available  # noqa: E402
+from adaptive_joint_ctrl.core.reference import CycloidReference  # noqa: E402
+from adaptive_joint_ctrl.core.scenario import load_scenario  # noqa: E402
+from adaptive_joint_ctrl.qos import control_input_qos  # noqa: E402
+from adaptive_joint_ctrl.reference_generator import horizon  # noqa: E402
+from adaptive_joint_ctrl.ros_params import (  # noqa: E402
+    PLANT_NODE,
+    controller_node_name,
+    scenario_params,
+)
+from adaptive_joint_ctrl.testing import overrides  # noqa: E402
+
+# Long enough that no timed step reaches the end of the run or of the reference.
+SCENARIO_S = 200.0
+
+
+def best_us_per_step(step: Callable[[int], None], n_steps: int, repeats: int) -> float:
+    """Best of ``repeats`` runs of ``n_steps`` calls, after one untimed warm-up run."""
+    k = 0
+    best = float("inf")
+    for repeat in range(repeats + 1):
+        started = time.perf_counter()
+        for _ in range(n_steps):
+            step(k)
+            k += 1
+        if repeat:
+            best = min(best, (time.perf_counter() - started) / n_steps * 1e6)
+    return best
+
+
+def node_params(name: str) -> dict:
+    scenario = load_scenario("sim4_all", {"timing.duration_s": SCENARIO_S})
+    return dict(scenario_params(scenario)[name]["ros__parameters"])
+
+
+def plant_steps(context: Context) -> tuple[Callable[[int], None], Callable[[int], None]]:
+    """(node step, bare step): both joints' efforts for the awaited stamp."""
+    from plant_sim.plant_sim_node import PlantSimNode
+
+    plant = PlantSimNode(PLANT_NODE, context=context,
+                         parameter_overrides=overrides(node_params(PLANT_NODE)))
+    plant.started = True  # as after ~/start: the graph is not waited for here
+    plant._publish_state()
+    buffers = [conversions.EffortBuffer(j) for j in plant.joint_names]
+
+    def node_step(_k: int) -> None:
+        stamp = plant._awaiting_ns
+        for joint, buffer in zip(plant.joint_names, buffers):
+            plant._on_effort(joint, buffer.effort(stamp, 1.0))
+
+    bare = BarePlant(Node("bare_plant", context=context), list(plant.joint_names), 1_000_000)
+    answered: set[str] = set()
+
+    def bare_step(_k: int) -> None:
+        stamp = bare.step * bare.period_ns
+        for joint, buffer in zip(plant.joint_names, buffers):
+            buffer.effort(stamp, 1.0)
+            bare.lockstep_effort(joint, answered, sys.maxsize)
+
+    return node_step, bare_step
+
+
+def controller_steps(context: Context, law_steps: list[str]
+                     ) -> tuple[dict[str, Callable[[int], None]], Callable[[int], None]]:
+    """({law step: node step}, bare step): the shoulder's controller answering the state
+    at step k, with its reference horizon held and a reader of its effort matched."""
+    from adaptive_joint_ctrl.joint_controller import JointControllerNode
+
+    name = controller_node_name("shoulder")
+    # sim4_all's shoulder reference (config/scenarios/sim4_all.yaml).
+    times, samples = horizon(CycloidReference(-1.5707963267948966, 0.0, 1.0), 0.001,
+                             int(SCENARIO_S * 1000))
+    reference = conversions.reference_msg("shoulder", 0, times, samples)
+    reader = Node("effort_reader", context=context)
+    reader.create_subscription(JointState, "/shoulder/effort", lambda _m: None,
+                               control_input_qos())
+    executor = rclpy.experimental.EventsExecutor(context=context)
+    executor.add_node(reader)
+    nodes = {}
+    for law_step in law_steps:
+        node = JointControllerNode(f"{name}_{law_step}", context=context,
+                                   parameter_overrides=overrides(
+                                       {**node_params(name), "law_step": law_step}))
+        node._on_reference(reference)
+        executor.add_node(node)
+        nodes[law_step] = node
+    deadline = time.monotonic() + 30.0
+    while any(n._readers_timer is not None for n in nodes.values()):  # its readers matched
+        if time.monotonic() > deadline:
+            raise RuntimeError("the controllers' effort reader did not match within 30 s")
+        executor.spin_once(timeout_sec=0.05)
+    for node in (reader, *nodes.values()):
+        executor.remove_node(node)  # no events queue up while the steps are timed
+    state = conversions.JointStateBuffer(("shoulder",))
+
+    def node_step(node: JointControllerNode) -> Callable[[int], None]:
+        return lambda k: node._on_state(state.fill(k * 1_000_000, (-1.57 + 1e-6 * k,),
+                                                   (0.01,), (0.0,)))
+
+    bare = BareController(Node("bare_controller", context=context), "shoulder")
+
+    def bare_step(k: int) -> None:
+        bare.on_state(state.fill(k * 1_000_000, (-1.57 + 1e-6 * k,), (0.01,), (0.0,)))
+
+    return {law_step: node_step(node) for law_step, node in nodes.items()}, bare_step
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=20000)
+    parser.add_argument("--repeats", type=int, default=5)
+    args = parser.parse_args()
+    if args.steps * (args.repeats + 1) >= SCENARIO_S * 1000:
+        parser.error(f"--steps x (--repeats + 1) must stay below the run's "
+                     f"{SCENARIO_S * 1000:.0f} steps")
+    os.environ.setdefault("ROS_DOMAIN_ID", "223")
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        node_step, bare_step = plant_steps(context)
+        node_us = best_us_per_step(node_step, args.steps, args.repeats)
+        bare_us = best_us_per_step(bare_step, args.steps, args.repeats)
+        print(f"plant step, hot: plant_sim {node_us:.1f} us, bare transport {bare_us:.1f} "
+              f"us; the node adds {node_us - bare_us:.1f} us per step", flush=True)
+        law_steps = ["python", "compiled"] if compiled_law_available() else ["python"]
+        node_steps, bare_step = controller_steps(context, law_steps)
+        bare_us = best_us_per_step(bare_step, args.steps, args.repeats)
+        for law_step, step in node_steps.items():
+            node_us = best_us_per_step(step, args.steps, args.repeats)
+            print(f"controller step, hot, {law_step} law: joint_controller {node_us:.1f} "
+                  f"us, bare transport {bare_us:.1f} us; the node adds "
+                  f"{node_us - bare_us:.1f} us per step", flush=True)
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+if __name__ == "__main__":
+    main()
