@@ -135,16 +135,13 @@ def controller_steps(context: Context, law_steps: list[str]
         executor.remove_node(node)  # no events queue up while the steps are timed
     state = conversions.JointStateBuffer(("shoulder",))
 
-    def node_step(node: JointControllerNode) -> Callable[[int], None]:
-        return lambda k: node._on_state(state.fill(k * 1_000_000, (-1.57 + 1e-6 * k,),
-                                                   (0.01,), (0.0,)))
+    def answering(on_state: Callable[[JointState], None]) -> Callable[[int], None]:
+        return lambda k: on_state(state.fill(k * 1_000_000, (-1.57 + 1e-6 * k,), (0.01,),
+                                             (0.0,)))
 
     bare = BareController(Node("bare_controller", context=context), "shoulder")
-
-    def bare_step(k: int) -> None:
-        bare.on_state(state.fill(k * 1_000_000, (-1.57 + 1e-6 * k,), (0.01,), (0.0,)))
-
-    return {law_step: node_step(node) for law_step, node in nodes.items()}, bare_step
+    return ({law_step: answering(node._on_state) for law_step, node in nodes.items()},
+            answering(bare.on_state))
 
 
 def main() -> None:

@@ -256,13 +256,13 @@ def build_joint_law(law_type: str, params: Mapping[str, Any], law_step: str = "p
     if law_step not in LAW_STEP_IMPLEMENTATIONS:
         raise ValueError(f"law_step must be one of {LAW_STEP_IMPLEMENTATIONS}, got "
                          f"{law_step!r}")
-    law = types[law_type].build(flatten_params(params))
+    flat = flatten_params(params)
     if law_type == "thesis_adaptive":
-        return adaptive_joint_law(law.config, law_step)
+        return adaptive_joint_law(adaptive_config_from_params(flat), law_step)
     if law_step == "compiled":
         raise ValueError(f"law_step 'compiled' exists only for thesis_adaptive, not "
                          f"{law_type!r}")
-    return law
+    return types[law_type].build(flat)
 
 
 def inertia_parameter_specs() -> tuple[ParameterSpec, ...]:
