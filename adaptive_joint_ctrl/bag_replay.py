@@ -48,6 +48,8 @@ TICK_S = 0.001
 # In --fast mode: messages per timer tick, so that other nodes in the same executor get
 # their turn between batches.
 FAST_BATCH = 64
+# How long the player waits, at the end, for its readers to acknowledge, s per topic.
+ACK_TIMEOUT_S = 10.0
 
 
 @dataclass(frozen=True)
@@ -249,6 +251,16 @@ class BagPlayer(Node):
         """Messages published so far."""
         return self._index
 
+    def wait_for_readers(self, timeout_s: float) -> list[str]:
+        """Wait, at most ``timeout_s`` per topic, until every reliable reader acknowledged
+        what was published; the topics where some did not. A player that exits at once
+        after a ``--fast`` replay would otherwise lose the samples still in flight."""
+        from rclpy.duration import Duration  # noqa: PLC0415
+
+        bound = Duration(nanoseconds=int(timeout_s * 1e9))
+        return [publisher.topic_name for publisher in self._topic_publishers.values()
+                if not publisher.wait_for_all_acked(bound)]
+
     def _holding_for_reply(self) -> bool:
         now = time.monotonic()
         for step, watch in self._replies.items():
@@ -392,6 +404,10 @@ def main(args: Sequence[str] | None = None) -> None:
         # EventsExecutor's version without a timeout spins without ever returning.
         while not player.done.done():
             executor.spin_once(timeout_sec=0.1)
+        unacknowledged = player.wait_for_readers(ACK_TIMEOUT_S)
+        if unacknowledged:
+            print(f"bag_replay: readers of {unacknowledged} did not acknowledge every "
+                  f"message within {ACK_TIMEOUT_S} s", file=sys.stderr)
         print(f"bag_replay: published {player.published} messages"
               + (f", {player.missed_replies} replies missed" if player.missed_replies else ""),
               file=sys.stderr)
