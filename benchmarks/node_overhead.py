@@ -96,8 +96,7 @@ def plant_steps(context: Context) -> tuple[Callable[[int], None], Callable[[int]
     def bare_step(_k: int) -> None:
         stamp = bare.step * bare.period_ns
         for joint, buffer in zip(plant.joint_names, buffers):
-            buffer.effort(stamp, 1.0)
-            bare.lockstep_effort(joint, answered, sys.maxsize)
+            bare.lockstep_effort(joint, buffer.effort(stamp, 1.0), answered, sys.maxsize)
 
     return node_step, bare_step
 

@@ -45,6 +45,10 @@ from adaptive_joint_ctrl.qos import (
     telemetry_qos,
 )
 
+# Republish the awaited state after this long without progress (plant_sim's default
+# state_resend_period), s.
+RESEND_S = 0.25
+
 
 class BarePlant:
     """The plant's publishers and buffers, filled the way plant_sim fills them."""
@@ -91,15 +95,19 @@ class BarePlant:
         self.publish_inputs()
         self.publish_records(self.step * self.period_ns, None)
 
-    def lockstep_effort(self, joint: str, answered: set[str], n_steps: int) -> None:
-        """One joint's effort arrived (lockstep): once every joint answered, the next
-        state (unless that was step ``n_steps``) and this step's records, as plant_sim
-        publishes them."""
+    def lockstep_effort(self, joint: str, msg: JointState, answered: set[str],
+                        n_steps: int) -> None:
+        """One joint's effort arrived (lockstep): once every joint answered the current
+        step, the next state (unless that was step ``n_steps``) and this step's records,
+        as plant_sim publishes them. An answer to another step (a repeated answer to a
+        resent state) is ignored, as plant_sim ignores it."""
+        stamp = self.step * self.period_ns
+        if conversions.time_to_ns(msg.header.stamp) != stamp:
+            return
         answered.add(joint)
         if len(answered) < len(self.joints):
             return
         answered.clear()
-        stamp = self.step * self.period_ns
         self.step += 1
         if self.step < n_steps:
             self.publish_state()
@@ -144,16 +152,27 @@ def run_plant(n_steps: int, joints: list[str]) -> None:
     plant = BarePlant(node, joints, 1_000_000)
     got: set[str] = set()
     subs = subscribe_efforts(node, joints,
-                             lambda joint, _msg: plant.lockstep_effort(joint, got, n_steps))
+                             lambda joint, msg: plant.lockstep_effort(joint, msg, got, n_steps))
     executor = rclpy.experimental.EventsExecutor()
     executor.add_node(node)
     wait_for_graph(executor, subs, plant.joint_pubs)
     print("stepping", flush=True)  # for a caller that measures the processes' CPU
     started, started_cpu = time.monotonic(), time.process_time()
     plant.publish_state()
+    resends = 0
+    step, stepped_at = plant.step, started
     while plant.step < n_steps:
-        executor.spin_once(timeout_sec=0.5)
-    report(n_steps, time.monotonic() - started, time.process_time() - started_cpu)
+        executor.spin_once(timeout_sec=RESEND_S)
+        now = time.monotonic()
+        if plant.step != step:
+            step, stepped_at = plant.step, now
+        elif now - stepped_at >= RESEND_S:
+            # As plant_sim's state_resend_period: a controller whose reader matched after
+            # the first state, or whose answer went out before its writer matched ours.
+            plant.publish_inputs()
+            resends, stepped_at = resends + 1, now
+    report(n_steps, time.monotonic() - started, time.process_time() - started_cpu,
+           {"state_resends": str(resends)})
 
 
 def run_plant_realtime(n_ticks: int, period_s: float, joints: list[str],

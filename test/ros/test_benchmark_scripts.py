@@ -1,6 +1,7 @@
-"""The in-process benchmark script still runs against the nodes it drives (it calls their
-callbacks directly, so a changed node would break it silently otherwise). It asserts
-that it runs and prints its figures, never how fast anything is."""
+"""The benchmark scripts still run: the in-process one against the nodes it drives (it
+calls their callbacks directly, so a changed node would break it silently otherwise), and
+the bare transport's processes. They assert that the scripts run and print their figures,
+never how fast anything is."""
 
 from __future__ import annotations
 
@@ -8,7 +9,14 @@ import subprocess
 import sys
 from pathlib import Path
 
+from rclpy.node import Node
+
+from adaptive_joint_ctrl import conversions
+
 BENCHMARKS = Path(__file__).resolve().parents[2] / "benchmarks"
+sys.path.insert(0, str(BENCHMARKS))
+from ros_bare_transport import BarePlant  # noqa: E402
+from ros_lockstep_benchmark import bare_limit  # noqa: E402
 
 
 def test_node_overhead_runs_and_prints_every_figure(domain_id):
@@ -20,3 +28,29 @@ def test_node_overhead_runs_and_prints_every_figure(domain_id):
     assert len(lines) >= 2, proc.stdout
     assert lines[0].startswith("plant step, hot: plant_sim ")
     assert any("controller step, hot, python law" in line for line in lines)
+
+
+def test_the_bare_plant_steps_on_answers_to_its_current_step_only(context):
+    """A repeated answer to a resent state (the bare transport resends as plant_sim does)
+    must not count for the next step."""
+    plant = BarePlant(Node("bare_plant", context=context), ["shoulder", "elbow"], 1_000_000)
+    answered: set[str] = set()
+    buffer = conversions.EffortBuffer("shoulder")
+
+    def answer(joint: str, step: int) -> None:
+        plant.lockstep_effort(joint, buffer.effort(step * 1_000_000, 0.0), answered, 10)
+
+    answer("shoulder", 0)
+    answer("shoulder", 0)
+    assert plant.step == 0
+    answer("elbow", 0)
+    assert plant.step == 1
+    answer("shoulder", 0)  # late repeat of step 0
+    answer("elbow", 1)
+    assert plant.step == 1 and answered == {"elbow"}
+
+
+def test_the_bare_transport_runs_and_prints_its_figures(domain_id):
+    figures = bare_limit(200, ["shoulder", "elbow"])
+    assert figures["steps_per_wall_s"] > 0.0
+    assert {"process_cpu_us_per_step", "state_resends"} <= set(figures)
