@@ -18,7 +18,7 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -28,6 +28,7 @@ import rclpy
 import rclpy.experimental
 from rclpy.context import Context
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from rclpy.task import Future
 from std_srvs.srv import Trigger
 
@@ -62,6 +63,8 @@ FINISH_ACK_TIMEOUT_S = 10.0
 # everything), a collector that fell behind takes what its history holds; the bring-up
 # gives up once its record has not grown for this long.
 RECORD_STALL_S = 10.0
+# How often a wait checks that the children still run, s.
+CHILD_CHECK_S = 0.05
 STOP_WAIT_S = 5.0
 KILL_WAIT_S = 2.0
 
@@ -167,6 +170,12 @@ class RunCollector(Node):
     in its record anyway. That matters in realtime under ``SCHED_FIFO``, where the loop's
     processes always run first: there the collector fell more than the telemetry depth
     (1 s) behind and lost hundreds of steps of every topic in 4 runs of 5.
+
+    The per-step topics (``/joint_states``, ``/applied_effort``, ``/disturbance``,
+    ``/<joint>/effort``, ``/<joint>/controller_state``: seven messages a step with two
+    joints) are taken serialized while the run goes on, and decoded once the plant has
+    reported its end: turning one into a Python message and parsing it cost ~40 us of
+    CPU, which the loop's processes need on a 2-core machine (docs/performance.md).
     """
 
     def __init__(self, joint_names: Sequence[str], period_ns: int,
@@ -177,29 +186,34 @@ class RunCollector(Node):
         self.done = Future()
         self._plant_name = plant_node
         self.bad_messages = 0
+        # (handler, serialized JointState) in arrival order, until decoded.
+        self.undecoded: list[tuple[Callable[[JointState], None], bytes]] = []
         qos = telemetry_qos()
         qos.depth = max(qos.depth, n_steps + 1)
         self.subs = [
-            self.create_subscription(JointState, "/joint_states", self._on_states, qos),
-            self.create_subscription(JointState, "/applied_effort",
-                                     lambda m: self._on_efforts(m, self.record.applied), qos),
-            self.create_subscription(JointState, "/disturbance",
-                                     lambda m: self._on_efforts(m, self.record.disturbance),
-                                     qos),
+            self._per_step("/joint_states", self._on_states, qos),
+            self._per_step("/applied_effort",
+                           lambda m: self._on_efforts(m, self.record.applied), qos),
+            self._per_step("/disturbance",
+                           lambda m: self._on_efforts(m, self.record.disturbance), qos),
             self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics,
                                      default_qos()),
         ]
         for joint in joint_names:
             self.subs += [
-                self.create_subscription(JointState, f"/{joint}/effort",
-                                         lambda m, j=joint: self._on_effort(j, m), qos),
-                self.create_subscription(JointState, f"/{joint}/controller_state",
-                                         lambda m, j=joint: self._on_controller(j, m), qos),
+                self._per_step(f"/{joint}/effort", lambda m, j=joint: self._on_effort(j, m),
+                               qos),
+                self._per_step(f"/{joint}/controller_state",
+                               lambda m, j=joint: self._on_controller(j, m), qos),
                 self.create_subscription(JointTrajectory, f"/{joint}/reference",
                                          lambda m, j=joint: self._on_reference(j, m),
                                          reference_qos()),
             ]
         self.start_client = self.create_client(Trigger, f"/{plant_node}/start")
+
+    def _per_step(self, topic: str, handler: Callable[[JointState], None], qos: Any) -> Any:
+        return self.create_subscription(JointState, topic,
+                                        lambda data: self._take(handler, data), qos, raw=True)
 
     def unmatched(self) -> list[str]:
         """Topics of the run (all but ``/diagnostics``) without a matched publisher."""
@@ -209,8 +223,27 @@ class RunCollector(Node):
     def all_matched(self) -> bool:
         return not self.unmatched()
 
+    def _take(self, handler: Callable[[JointState], None], data: bytes) -> None:
+        self.undecoded.append((handler, data))
+        if self.record.plant_state:
+            self._check_done()
+
+    def decode(self) -> None:
+        """Decode and record the serialized messages taken so far."""
+        taken, self.undecoded = self.undecoded, []
+        for handler, data in taken:
+            try:
+                message = deserialize_message(data, JointState)
+            except Exception:  # noqa: BLE001 - whatever rclpy raises on bad bytes
+                self.bad_messages += 1
+                continue
+            handler(message)
+
     def _check_done(self) -> None:
-        if not self.done.done() and self.record.complete(self.period_ns):
+        if self.done.done() or not self.record.plant_state:
+            return
+        self.decode()
+        if self.record.complete(self.period_ns):
             self.done.set_result(True)
 
     def _on_states(self, msg: JointState) -> None:
@@ -244,7 +277,6 @@ class RunCollector(Node):
             self.bad_messages += 1
             return
         self.record.controller[joint][stamp] = values
-        self._check_done()
 
     def _on_reference(self, joint: str, msg: JointTrajectory) -> None:
         try:
@@ -528,15 +560,23 @@ class BringUp:
     def _spin_until(self, executor, condition, timeout_s: float, what: str,
                     detail=lambda: "") -> None:
         deadline = time.monotonic() + timeout_s
+        checked_at = -CHILD_CHECK_S
         while not condition():
-            dead = [c.name for c in self.children if c.process.poll() is not None]
-            if dead:
-                raise RuntimeError(f"{dead} exited while waiting for {what}; see "
-                                   f"{self.out_dir / 'logs'}")
-            if time.monotonic() > deadline:
-                raise RuntimeError(f"timed out after {timeout_s} s waiting for {what} "
-                                   f"{detail()}")
-            executor.spin_once(timeout_sec=0.05)
+            now = time.monotonic()
+            # Not per event: a run's 7 messages a step would each cost a waitpid per child.
+            if now - checked_at >= CHILD_CHECK_S:
+                checked_at = now
+                self._check_children(what)
+                if now > deadline:
+                    raise RuntimeError(f"timed out after {timeout_s} s waiting for {what} "
+                                       f"{detail()}")
+            executor.spin_once(timeout_sec=CHILD_CHECK_S)
+
+    def _check_children(self, what: str) -> None:
+        dead = [c.name for c in self.children if c.process.poll() is not None]
+        if dead:
+            raise RuntimeError(f"{dead} exited while waiting for {what}; see "
+                               f"{self.out_dir / 'logs'}")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -93,6 +93,38 @@ def test_the_collector_history_holds_the_whole_run(context):
     assert {s.qos_profile.depth for s in short.subs[:3]} == {telemetry_qos().depth}
 
 
+def test_the_collector_decodes_the_per_step_topics_after_the_run(context):
+    """The per-step topics arrive serialized and are decoded once the plant has reported
+    the end (RunCollector): nothing is parsed while the loop runs, nothing is lost, and
+    a malformed message is counted as rejected."""
+    from rclpy.serialization import serialize_message
+
+    collector = RunCollector(JOINTS, PERIOD_NS, context=context)
+    per_step = {s.topic_name: s for s in collector.subs if s.raw}
+    assert set(per_step) == {"/joint_states", "/applied_effort", "/disturbance",
+                             *(f"/{j}/{t}" for j in JOINTS
+                               for t in ("effort", "controller_state"))}
+    state = conversions.joint_state_msg(0, JOINTS, (0.1, 0.2), (0.3, 0.4), (0.5, 0.6))
+    per_step["/joint_states"].callback(serialize_message(state))
+    per_step["/shoulder/effort"].callback(serialize_message(
+        conversions.effort_msg(0, "elbow", 1.0)))  # the wrong joint: rejected
+    per_step["/elbow/effort"].callback(b"\x00\x01")  # not a JointState
+    assert collector.record.size() == 0 and len(collector.undecoded) == 3
+    assert collector.bad_messages == 0
+
+    ended = {"state": "finished", "final_step": "1"}
+    collector._on_diagnostics(conversions.diagnostic_array_msg(
+        0, f"/{PLANT_NODE}", b"\x00", "finished", ended))
+    assert collector.undecoded == []
+    assert collector.record.states[0].positions == (0.1, 0.2)
+    assert collector.bad_messages == 2
+    assert not collector.done.done()  # the applied effort, disturbance... are missing
+    # After the end, each message is decoded as it arrives.
+    per_step["/elbow/effort"].callback(serialize_message(
+        conversions.effort_msg(0, "elbow", 2.0)))
+    assert collector.record.efforts["elbow"] == {0: 2.0}
+
+
 def test_an_unanswered_call_is_retried(context, executor):
     # The first request goes out before any server exists, so it is never answered;
     # the server comes up during that attempt and answers a later one.
