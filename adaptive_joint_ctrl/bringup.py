@@ -63,10 +63,16 @@ FINISH_ACK_TIMEOUT_S = 10.0
 # everything), a collector that fell behind takes what its history holds; the bring-up
 # gives up once its record has not grown for this long.
 RECORD_STALL_S = 10.0
+# The bound of the wait for every node's /diagnostics after the plant's end, s: two of
+# their publication periods (NodeDiagnostics).
+FINAL_DIAGNOSTICS_WAIT_S = 2.0
 # How often a wait checks that the children still run, s.
 CHILD_CHECK_S = 0.05
 STOP_WAIT_S = 5.0
 KILL_WAIT_S = 2.0
+# The children's writers ask their readers for acknowledgements this often, ns
+# (child_environment).
+HEARTBEAT_PERIOD_NS = 100_000_000
 
 
 @dataclass
@@ -186,6 +192,8 @@ class RunCollector(Node):
         self.done = Future()
         self._plant_name = plant_node
         self.bad_messages = 0
+        # Nodes whose /diagnostics came after the plant's end: their counters cover the run.
+        self.reported_since_end: set[str] = set()
         # (handler, serialized JointState) in arrival order, until decoded.
         self.undecoded: list[tuple[Callable[[JointState], None], bytes]] = []
         qos = telemetry_qos()
@@ -287,6 +295,8 @@ class RunCollector(Node):
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for name, (_level, _message, values) in conversions.parse_diagnostics(msg).items():
             self.record.node_diagnostics[name] = values
+            if self.record.plant_state:
+                self.reported_since_end.add(name.lstrip("/"))
             if name.lstrip("/") == self._plant_name:
                 self.record.plant_diagnostics = values
                 if values.get("state") in ("finished", "diverged"):
@@ -312,14 +322,55 @@ class Child:
     log_path: Path
 
 
-def start_child(name: str, command: list[str], log_dir: Path) -> Child:
+def start_child(name: str, command: list[str], log_dir: Path,
+                env: dict[str, str] | None = None) -> Child:
+    """Start ``command`` with its output in ``log_dir/<name>.log``, in ``env`` (default:
+    this process's environment)."""
     log_dir.mkdir(parents=True, exist_ok=True)
     log_path = log_dir / f"{name}.log"
     log = open(log_path, "w", encoding="utf-8")  # noqa: SIM115 - the child owns it
     process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT,
-                               env=os.environ.copy())
+                               env=os.environ.copy() if env is None else env)
     log.close()
     return Child(name, process, log_path)
+
+
+def fastdds_profile_xml(heartbeat_period_ns: int = HEARTBEAT_PERIOD_NS) -> str:
+    """A Fast DDS XML profile whose writers ask for acknowledgements every
+    ``heartbeat_period_ns`` (Fast DDS's default is 3 s)."""
+    sec, nanosec = divmod(heartbeat_period_ns, 1_000_000_000)
+    return f"""<?xml version="1.0" encoding="UTF-8" ?>
+<!-- Written by adaptive-joint-run for its processes (docs/ros_interface.md). -->
+<dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <profiles>
+    <data_writer profile_name="adaptive_joint_run_writer" is_default_profile="true">
+      <times>
+        <heartbeatPeriod><sec>{sec}</sec><nanosec>{nanosec}</nanosec></heartbeatPeriod>
+      </times>
+    </data_writer>
+  </profiles>
+</dds>
+"""
+
+
+def child_environment(out_dir: Path) -> dict[str, str]:
+    """The children's environment: this process's, plus ``FASTRTPS_DEFAULT_PROFILES_FILE``
+    pointing at ``out_dir/fastdds.xml`` (``fastdds_profile_xml``) unless the user set one
+    or chose another RMW.
+
+    Why: the plant waits at the end of a run until its readers acknowledged every
+    ``/joint_states`` (so a recorder holds the whole run), and a reader acknowledges
+    when the writer asks. At Fast DDS's default of every 3 s that wait took ~2.6 s of
+    each run; at 0.1 s it takes ~0.1 s.
+    """
+    env = os.environ.copy()
+    rmw = env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    if "FASTRTPS_DEFAULT_PROFILES_FILE" in env or not rmw.startswith("rmw_fastrtps"):
+        return env
+    profile = out_dir / "fastdds.xml"
+    profile.write_text(fastdds_profile_xml(), encoding="utf-8")
+    env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(profile)
+    return env
 
 
 def stop_children(children: Sequence[Child]) -> dict[str, int | None]:
@@ -460,6 +511,7 @@ class BringUp:
             raise ValueError(f"--law-step must be one of {LAW_STEP_IMPLEMENTATIONS}")
         self.law_step = law_step
         self.children: list[Child] = []
+        self._child_env: dict[str, str] | None = None
         self.exit_codes: dict[str, int | None] = {}
         self.record: RunRecord | None = None
 
@@ -477,6 +529,7 @@ class BringUp:
         if note:
             self.log(note)
         params_file = write_params_file(self.scenario, self.out_dir / "params.yaml")
+        self._child_env = child_environment(self.out_dir)
         context = Context()
         rclpy.init(context=context, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
         executor, nodes = None, []
@@ -501,13 +554,18 @@ class BringUp:
         if self.record_bag and bag_exe is None:
             self.log("bag_record is not installed: this run is not recorded")
         extra = 1 + (1 if bag_exe else 0)
-        for name, command in system_commands(self.scenario, params_file, self.timing_mode,
-                                             extra, self.realtime_priority, self.law_step):
-            # One at a time, each seen in the graph before the next starts: processes
-            # that create their DDS participants at the same instant can race.
-            self.children.append(start_child(name, command, self.out_dir / "logs"))
-            self._spin_until(executor, lambda n=name: n in collector.get_node_names(), 30.0,
-                             f"node {name} in the graph")
+        commands = system_commands(self.scenario, params_file, self.timing_mode, extra,
+                                   self.realtime_priority, self.law_step)
+        # All at once: each new participant was seen ~3 s after the one before, one
+        # announcement period of Fast DDS, so starting them one by one cost ~3 s a node.
+        for name, command in commands:
+            self.children.append(start_child(name, command, self.out_dir / "logs",
+                                             self._child_env))
+
+        def absent() -> list[str]:
+            return sorted({name for name, _ in commands} - set(collector.get_node_names()))
+        self._spin_until(executor, lambda: not absent(), 60.0, "every node in the graph",
+                         lambda: f"(missing: {absent()})")
         self._spin_until(executor, collector.all_matched, 60.0, "discovery of every node",
                          lambda: f"unmatched: {collector.unmatched()}")
         if bag_exe:
@@ -519,6 +577,21 @@ class BringUp:
         self._spin_until(executor, lambda: collector.record.plant_state != "",
                          self.timeout_s, "the plant's report of the end of the run")
         self._wait_for_record(executor, collector)
+        self._wait_for_final_diagnostics(executor, collector, [n for n, _ in commands])
+
+    def _wait_for_final_diagnostics(self, executor, collector: RunCollector,
+                                    names: list[str]) -> None:
+        """Wait, at most ``FINAL_DIAGNOSTICS_WAIT_S``, for every node's ``/diagnostics``
+        after the plant's end, so that the record's node counters cover the whole run.
+        A node started with the others may not have reported at all in a short run."""
+        deadline = time.monotonic() + FINAL_DIAGNOSTICS_WAIT_S
+        while (not collector.reported_since_end.issuperset(names)
+               and time.monotonic() < deadline):
+            executor.spin_once(timeout_sec=CHILD_CHECK_S)
+        missing = sorted(set(names) - collector.reported_since_end)
+        if missing:
+            self.log(f"note: no /diagnostics from {missing} after the end of the run; "
+                     "their counters in the record are older, or absent")
 
     def _wait_for_record(self, executor, collector: RunCollector) -> None:
         """Spin until the record is complete, or fail once it stopped growing."""
@@ -541,7 +614,8 @@ class BringUp:
         command = [bag_exe, "--output", str(self.out_dir / "bag"), "--storage", self.storage,
                    "--custom-data", f"{SCENARIO_KEY}={self.scenario.name}",
                    "--ros-args", "-p", f"use_sim_time:={sim_time}"]
-        self.children.append(start_child("bag_record", command, self.out_dir / "logs"))
+        self.children.append(start_child("bag_record", command, self.out_dir / "logs",
+                                         self._child_env))
 
         def subscribed() -> bool:
             return all(collector.count_subscribers(t) > before[t] for t in topics)

@@ -230,3 +230,24 @@ def test_the_law_step_reaches_every_controller_command(tmp_path):
     assert BringUp(scenario, tmp_path, law_step="compiled").law_step == "compiled"
     with pytest.raises(ValueError, match="--law-step"):
         BringUp(scenario, tmp_path, law_step="numba")
+
+
+def test_the_children_get_a_writer_profile_unless_the_user_chose_one(tmp_path, monkeypatch):
+    """child_environment: Fast DDS's writers ask for acknowledgements every 0.1 s in the
+    bring-up's processes; a user's own profile file, or another RMW, is left alone."""
+    import xml.etree.ElementTree as ET
+
+    from adaptive_joint_ctrl.bringup import child_environment
+
+    monkeypatch.delenv("FASTRTPS_DEFAULT_PROFILES_FILE", raising=False)
+    monkeypatch.delenv("RMW_IMPLEMENTATION", raising=False)
+    env = child_environment(tmp_path)
+    profile = ET.parse(env["FASTRTPS_DEFAULT_PROFILES_FILE"]).getroot()
+    period = profile.find(".//{*}data_writer[@is_default_profile='true']"
+                          "/{*}times/{*}heartbeatPeriod")
+    assert (period.findtext("{*}sec"), period.findtext("{*}nanosec")) == ("0", "100000000")
+    monkeypatch.setenv("FASTRTPS_DEFAULT_PROFILES_FILE", "/mine.xml")
+    assert child_environment(tmp_path)["FASTRTPS_DEFAULT_PROFILES_FILE"] == "/mine.xml"
+    monkeypatch.delenv("FASTRTPS_DEFAULT_PROFILES_FILE")
+    monkeypatch.setenv("RMW_IMPLEMENTATION", "rmw_cyclonedds_cpp")
+    assert "FASTRTPS_DEFAULT_PROFILES_FILE" not in child_environment(tmp_path)

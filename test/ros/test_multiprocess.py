@@ -140,3 +140,9 @@ def test_bringup_records_one_joint_states_per_step(domain_id, tmp_path):
     resends = int(bringup.record.plant_diagnostics["state_resends"])
     for topic in ("/shoulder/effort", "/elbow/controller_state"):
         assert n <= counts[topic] <= n + resends, (topic, counts, resends)
+    # Every node's counters were reported after the end, so they cover the whole run
+    # (BringUp._wait_for_final_diagnostics; the nodes start together, and a 0.3 s run
+    # can end before a controller's first periodic report).
+    for joint in scenario.joint_names:
+        assert bringup.record.node_diagnostics[f"/{joint}_controller"]["steps"] == str(n)
+    assert (tmp_path / "fastdds.xml").is_file()  # the children's writer profile
