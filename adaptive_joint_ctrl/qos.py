@@ -79,9 +79,10 @@ def reference_qos() -> QoSProfile:
     return _reliable(1, DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-def clock_qos() -> QoSProfile:
-    """Sim-time clock."""
-    return _reliable(10)
+def clock_qos(depth: int = 10) -> QoSProfile:
+    """Sim-time clock; ``depth`` is the plant's ``record_depth`` (a recorder records it
+    like the record topics)."""
+    return _reliable(depth)
 
 
 def default_qos() -> QoSProfile:

@@ -63,7 +63,8 @@ class BarePlant:
                                                  control_loop_qos()) for j in joints]
         record_qos = telemetry_qos(record_depth)
         self._states = node.create_publisher(JointState, "/joint_states", record_qos)
-        self._clock = node.create_publisher(conversions.Clock, "/clock", clock_qos())
+        self._clock = node.create_publisher(conversions.Clock, "/clock",
+                                            clock_qos(record_depth))
         self._applied = node.create_publisher(JointState, "/applied_effort", record_qos)
         self._disturbance = node.create_publisher(JointState, "/disturbance", record_qos)
         self._joint_buffers = [conversions.JointStateBuffer((j,)) for j in joints]

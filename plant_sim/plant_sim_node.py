@@ -118,8 +118,9 @@ def base_params() -> tuple[RosParam, ...]:
                  "/applied_effort and /disturbance must have matched before the first step",
                  0, 100),
         RosParam("record_depth", TELEMETRY_DEPTH, "keep-last depth of the /joint_states, "
-                 "/applied_effort and /disturbance writers: how many steps a passive reader "
-                 "(recorder, collector) may fall behind without a loss", 1, MAX_RECORD_DEPTH,
+                 "/applied_effort, /disturbance and /clock writers: how many steps a passive "
+                 "reader (recorder, collector) may fall behind without a loss", 1,
+                 MAX_RECORD_DEPTH,
                  read_only=True),
         RosParam("ack_every_steps", 0, "lockstep back-pressure: every so many steps wait "
                  "until all readers acknowledged /joint_states; 0 = off", 0, 10**6),
@@ -223,8 +224,9 @@ class PlantSimNode(Node):
         return "compiled" if wanted != "python" and compiled_step_available() else "python"
 
     def _create_interfaces(self) -> None:
-        self._clock_pub = self.create_publisher(conversions.Clock, "/clock", clock_qos())
         record_qos = telemetry_qos(self._cfg["record_depth"])
+        self._clock_pub = self.create_publisher(conversions.Clock, "/clock",
+                                                clock_qos(self._cfg["record_depth"]))
         self._states_pub = self.create_publisher(JointState, "/joint_states", record_qos)
         self._joint_pubs = [self.create_publisher(JointState, f"/{j}/joint_state",
                                                   control_loop_qos()) for j in self.joint_names]

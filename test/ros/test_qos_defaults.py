@@ -59,7 +59,7 @@ def test_control_loop_writers_keep_a_short_history(context):
     for pub in (*plant._joint_pubs, controller._effort_pub):
         assert pub.qos_profile.depth == CONTROL_LOOP_DEPTH, pub.topic_name
     for pub in (plant._states_pub, plant._applied_pub, plant._disturbance_pub,
-                controller._state_pub):
+                plant._clock_pub, controller._state_pub):
         assert pub.qos_profile.depth == TELEMETRY_DEPTH, pub.topic_name
 
 
@@ -84,7 +84,7 @@ def test_record_writers_keep_what_record_depth_asks(context):
                                                "shoulder_controller": {"record_depth": 3001}})
     plant, controller = nodes["plant_sim"], nodes["shoulder_controller"]
     for pub in (plant._states_pub, plant._applied_pub, plant._disturbance_pub,
-                controller._state_pub):
+                plant._clock_pub, controller._state_pub):
         assert pub.qos_profile.depth == 3001, pub.topic_name
     assert nodes["elbow_controller"]._state_pub.qos_profile.depth == TELEMETRY_DEPTH
     assert all(pub.qos_profile.depth == CONTROL_LOOP_DEPTH for pub in plant._joint_pubs)
