@@ -33,6 +33,8 @@ from adaptive_joint_ctrl.core.computed_torque import ComputedTorqueController, J
 from adaptive_joint_ctrl.core.scenario import disturbance_from_dict
 from adaptive_joint_ctrl.node_diagnostics import NodeDiagnostics, spin_node
 from adaptive_joint_ctrl.qos import (
+    MAX_RECORD_DEPTH,
+    TELEMETRY_DEPTH,
     control_input_qos,
     control_loop_qos,
     reference_qos,
@@ -67,6 +69,9 @@ def base_params() -> tuple[RosParam, ...]:
                  "exact model follows its payload and gravity events", read_only=True),
         RosParam("control_period", 0.001, "control period, s (unused by the law itself)",
                  1e-6, 10.0, read_only=True),
+        RosParam("record_depth", TELEMETRY_DEPTH, "keep-last depth of the "
+                 "/<joint>/controller_state writers: how many steps a passive reader may "
+                 "fall behind without a loss", 1, MAX_RECORD_DEPTH, read_only=True),
     )
 
 
@@ -108,7 +113,8 @@ class ComputedTorqueControllerNode(Node):
                                                             "references", "joint_samples"))
         self._effort_pubs: dict[str, Any] = {}
         self._state_pubs = {j: self.create_publisher(
-            JointState, f"/{j}/controller_state", telemetry_qos()) for j in self.joint_names}
+            JointState, f"/{j}/controller_state", telemetry_qos(cfg["record_depth"]))
+            for j in self.joint_names}
         self.create_subscription(JointState, "/joint_states", self._on_states,
                                  control_input_qos())
         for joint in self.joint_names:

@@ -40,7 +40,7 @@ from ros_bare_transport import BareController, BarePlant  # noqa: E402
 
 from adaptive_joint_ctrl import conversions  # noqa: E402
 from adaptive_joint_ctrl.conversions import JointState  # noqa: E402
-from adaptive_joint_ctrl.core.law import compiled_law_available  # noqa: E402
+from adaptive_joint_ctrl.core.law import built_law_steps  # noqa: E402
 from adaptive_joint_ctrl.core.reference import CycloidReference  # noqa: E402
 from adaptive_joint_ctrl.core.scenario import load_scenario  # noqa: E402
 from adaptive_joint_ctrl.qos import control_input_qos  # noqa: E402
@@ -161,8 +161,7 @@ def main() -> None:
         bare_us = best_us_per_step(bare_step, args.steps, args.repeats)
         print(f"plant step, hot: plant_sim {node_us:.1f} us, bare transport {bare_us:.1f} "
               f"us; the node adds {node_us - bare_us:.1f} us per step", flush=True)
-        law_steps = ["python", "compiled"] if compiled_law_available() else ["python"]
-        node_steps, bare_step = controller_steps(context, law_steps)
+        node_steps, bare_step = controller_steps(context, list(built_law_steps()))
         bare_us = best_us_per_step(bare_step, args.steps, args.repeats)
         for law_step, step in node_steps.items():
             node_us = best_us_per_step(step, args.steps, args.repeats)

@@ -36,7 +36,7 @@ from adaptive_joint_ctrl.core.law import (
     AdaptiveLawConfig,
     JointSample,
     adaptive_joint_law,
-    compiled_law_available,
+    built_law_steps,
 )
 from adaptive_joint_ctrl.core.reference import CycloidReference
 from adaptive_joint_ctrl.core.scenario import load_scenario
@@ -296,7 +296,7 @@ def main() -> None:
               "are skipped", flush=True)
     realtime_rounds(args.realtime_scenario, args.realtime_s,
                     [float(p) for p in args.realtime_periods.split(",")], joints, priorities)
-    for law_step in ("python", "compiled") if compiled_law_available() else ("python",):
+    for law_step in built_law_steps():
         p50, p99 = law_compute_us(law_step=law_step)
         print(f"controller step (lookup + {law_step} law) outside ROS: p50 {p50:.2f} us, "
               f"p99 {p99:.2f} us (target < 20 us)")

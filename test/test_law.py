@@ -22,6 +22,7 @@ from adaptive_joint_ctrl.core.law import (
     InertiaEstimate,
     JointSample,
     adaptive_joint_law,
+    built_law_steps,
     compiled_law_available,
 )
 from plant_sim.model import PlantConditions, Puma560TwoLink
@@ -353,8 +354,11 @@ def test_law_step_choice(monkeypatch):
     assert type(build_joint_law("thesis_adaptive", {"k0": 0.5}, "auto")) is expected
     assert build_joint_law("thesis_adaptive", {"k0": 0.5}, "auto").config.k0 == 0.5
     assert type(build_joint_law("thesis_adaptive", {})) is AdaptiveJointLaw  # the default
+    assert built_law_steps() == (("python", "compiled") if compiled_law_available()
+                                 else ("python",))
     monkeypatch.setattr("adaptive_joint_ctrl.core.law._adaptive_law", None)
     assert not compiled_law_available()
+    assert built_law_steps() == ("python",)
     assert type(adaptive_joint_law(None, "auto")) is AdaptiveJointLaw
     with pytest.raises(RuntimeError, match="not built"):
         adaptive_joint_law(None, "compiled")

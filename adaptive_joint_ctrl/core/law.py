@@ -257,6 +257,12 @@ def compiled_law_available() -> bool:
     return _adaptive_law is not None
 
 
+def built_law_steps() -> tuple[str, ...]:
+    """The thesis law's steps this install can run: ``python``, and ``compiled`` where
+    it was built."""
+    return ("python", "compiled") if compiled_law_available() else ("python",)
+
+
 class CompiledAdaptiveJointLaw:
     """``AdaptiveJointLaw`` with its step in C (``core/_adaptive_law.c``).
 

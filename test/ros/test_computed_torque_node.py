@@ -66,6 +66,18 @@ def test_lockstep_parity_with_the_offline_run(knowledge, controller_type, contex
         assert np.abs(online.error).max() > 1e-2
 
 
+def test_record_depth_sizes_the_controller_state_writers(context):
+    """As joint_controller's: a realtime run that is recorded keeps the whole run."""
+    from adaptive_joint_ctrl.qos import TELEMETRY_DEPTH
+
+    node = ComputedTorqueControllerNode(context=context, parameter_overrides=overrides(
+        {"record_depth": 5001}))
+    assert {pub.qos_profile.depth for pub in node._state_pubs.values()} == {5001}
+    default = ComputedTorqueControllerNode("ct_default", context=context)
+    assert {pub.qos_profile.depth for pub in default._state_pubs.values()} == {
+        TELEMETRY_DEPTH}
+
+
 def test_refuses_mismatched_arrays(context):
     with pytest.raises(ValueError, match="natural_frequency needs 2 values"):
         ComputedTorqueControllerNode(context=context, parameter_overrides=overrides(
