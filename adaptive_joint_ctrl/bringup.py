@@ -63,6 +63,8 @@ FINISH_ACK_TIMEOUT_S = 10.0
 # everything), a collector that fell behind takes what its history holds; the bring-up
 # gives up once its record has not grown for this long.
 RECORD_STALL_S = 10.0
+# The bag recorder's node (bag_record's default name).
+RECORDER_NODE = "bag_record"
 # The bound of the wait for every node's /diagnostics after the plant's end, s: two of
 # their publication periods (NodeDiagnostics).
 FINAL_DIAGNOSTICS_WAIT_S = 2.0
@@ -561,6 +563,10 @@ class BringUp:
         for name, command in commands:
             self.children.append(start_child(name, command, self.out_dir / "logs",
                                              self._child_env))
+        if bag_exe:
+            # With the nodes too: it subscribes to each topic once that has a publisher.
+            self.children.append(start_child(RECORDER_NODE, self._recorder_command(bag_exe),
+                                             self.out_dir / "logs", self._child_env))
 
         def absent() -> list[str]:
             return sorted({name for name, _ in commands} - set(collector.get_node_names()))
@@ -569,7 +575,7 @@ class BringUp:
         self._spin_until(executor, collector.all_matched, 60.0, "discovery of every node",
                          lambda: f"unmatched: {collector.unmatched()}")
         if bag_exe:
-            self._start_recorder(executor, collector, bag_exe)
+            self._wait_for_recorder(executor, collector)
         self._spin_until(executor, collector.start_client.service_is_ready, 30.0,
                          "the plant's ~/start service")
         if call_trigger(executor, collector.start_client, attempts=5) is None:
@@ -606,20 +612,24 @@ class BringUp:
                     f"{collector.bad_messages} messages rejected)")
             executor.spin_once(timeout_sec=0.05)
 
-    def _start_recorder(self, executor, collector: RunCollector, bag_exe: str) -> None:
-        topics = recorded_topics(self.scenario.joint_names)
-        before = {t: collector.count_subscribers(t) for t in topics}
+    def _recorder_command(self, bag_exe: str) -> list[str]:
         sim_time = "true" if self.timing_mode == "lockstep" else "false"
         # The scenario's name in the bag lets bag_analyze label it and mark its events.
-        command = [bag_exe, "--output", str(self.out_dir / "bag"), "--storage", self.storage,
-                   "--custom-data", f"{SCENARIO_KEY}={self.scenario.name}",
-                   "--ros-args", "-p", f"use_sim_time:={sim_time}"]
-        self.children.append(start_child("bag_record", command, self.out_dir / "logs",
-                                         self._child_env))
+        return [bag_exe, "--output", str(self.out_dir / "bag"), "--storage", self.storage,
+                "--custom-data", f"{SCENARIO_KEY}={self.scenario.name}",
+                "--ros-args", "-p", f"use_sim_time:={sim_time}"]
 
-        def subscribed() -> bool:
-            return all(collector.count_subscribers(t) > before[t] for t in topics)
-        self._spin_until(executor, subscribed, 30.0, "bag_record's subscriptions")
+    def _wait_for_recorder(self, executor, collector: RunCollector) -> None:
+        """Until the recorder subscribes to every topic of the run and each of its readers
+        has matched a publisher."""
+        topics = recorded_topics(self.scenario.joint_names)
+
+        def unsubscribed() -> list[str]:
+            return [t for t in topics if not any(
+                info.node_name == RECORDER_NODE
+                for info in collector.get_subscriptions_info_by_topic(t))]
+        self._spin_until(executor, lambda: not unsubscribed(), 30.0,
+                         "bag_record's subscriptions", lambda: f"(missing: {unsubscribed()})")
         log = self.children[-1].log_path
 
         def unmatched() -> list[str]:
