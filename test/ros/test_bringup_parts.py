@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import os
 import time
 
 import pytest
@@ -246,8 +247,27 @@ def test_the_children_get_a_writer_profile_unless_the_user_chose_one(tmp_path, m
     period = profile.find(".//{*}data_writer[@is_default_profile='true']"
                           "/{*}times/{*}heartbeatPeriod")
     assert (period.findtext("{*}sec"), period.findtext("{*}nanosec")) == ("0", "100000000")
+    announcement = profile.find(".//{*}participant[@is_default_profile='true']"
+                                "//{*}discovery_config/{*}leaseAnnouncement")
+    assert announcement.findtext("{*}nanosec") == "300000000"
     monkeypatch.setenv("FASTRTPS_DEFAULT_PROFILES_FILE", "/mine.xml")
     assert child_environment(tmp_path)["FASTRTPS_DEFAULT_PROFILES_FILE"] == "/mine.xml"
     monkeypatch.delenv("FASTRTPS_DEFAULT_PROFILES_FILE")
     monkeypatch.setenv("RMW_IMPLEMENTATION", "rmw_cyclonedds_cpp")
     assert "FASTRTPS_DEFAULT_PROFILES_FILE" not in child_environment(tmp_path)
+
+
+def test_the_collector_gets_the_profile_only_while_its_participant_is_made(monkeypatch):
+    from adaptive_joint_ctrl.bringup import profile_for_first_participant
+
+    key = "FASTRTPS_DEFAULT_PROFILES_FILE"
+    monkeypatch.delenv(key, raising=False)
+    with profile_for_first_participant({key: "/run/fastdds.xml"}):
+        assert os.environ[key] == "/run/fastdds.xml"
+    assert key not in os.environ
+    monkeypatch.setenv(key, "/mine.xml")
+    with profile_for_first_participant({key: "/mine.xml"}):
+        assert os.environ[key] == "/mine.xml"
+    assert os.environ[key] == "/mine.xml"
+    with profile_for_first_participant({}):  # another RMW: no profile
+        assert os.environ[key] == "/mine.xml"
