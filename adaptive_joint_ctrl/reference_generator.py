@@ -93,7 +93,13 @@ class ReferenceGeneratorNode(Node):
         self._sources = self._build_sources(values)
         self.publish_all()
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.add_post_set_parameters_callback(lambda _params: self.publish_all())
+        self.add_post_set_parameters_callback(self._on_parameters_set)
+
+    def _on_parameters_set(self, params: list) -> None:
+        # Only the reference's own: spin_node declaring realtime_priority after start-up
+        # republished the horizons, and a recorder that had just subscribed took both.
+        if any(param.name in self._params for param in params):
+            self.publish_all()
 
     def _build_sources(self, values: dict[str, Any]) -> dict[str, ReferenceSource]:
         if values["source"] == "bag":

@@ -450,3 +450,18 @@ def test_plant_republishes_a_state_nobody_answered(context, executor):
     assert counters["effort_timeouts"] == 0
     assert harness.applied[0] == {"shoulder": 0.0, "elbow": 0.0}
     assert harness.applied[PERIOD_NS] == {"shoulder": 1e-3, "elbow": 1e-3}
+
+
+def test_the_reference_is_republished_only_when_its_parameters_change(context):
+    """spin_node declares realtime_priority after start-up; that must not publish the
+    latched horizons again (a recorder subscribed in between recorded both)."""
+    from adaptive_joint_ctrl.reference_generator import ReferenceGeneratorNode
+
+    node = ReferenceGeneratorNode(context=context)
+    assert node.diagnostics.counters["publications"] == 1
+    node.declare_parameter("realtime_priority", 0)
+    node.set_parameters([Parameter("realtime_priority", value=0)])
+    assert node.diagnostics.counters["publications"] == 1
+    result = node.set_parameters([Parameter("cycloid.period", value=2.0)])[0]
+    assert result.successful, result.reason
+    assert node.diagnostics.counters["publications"] == 2
