@@ -76,6 +76,8 @@ KILL_WAIT_S = 2.0
 # The children's writers ask their readers for acknowledgements this often, ns
 # (child_environment).
 HEARTBEAT_PERIOD_NS = 100_000_000
+# A profile file Fast DDS reads from the working directory when the variable is unset.
+USER_PROFILES_FILE = "DEFAULT_FASTRTPS_PROFILES.xml"
 # The children's participants announce themselves this often, ns (child_environment).
 ANNOUNCEMENT_PERIOD_NS = 300_000_000
 
@@ -375,8 +377,8 @@ def fastdds_profile_xml(heartbeat_period_ns: int = HEARTBEAT_PERIOD_NS,
 
 def child_environment(out_dir: Path) -> dict[str, str]:
     """The children's environment: this process's, plus ``FASTRTPS_DEFAULT_PROFILES_FILE``
-    pointing at ``out_dir/fastdds.xml`` (``fastdds_profile_xml``) unless the user set one
-    or chose another RMW.
+    pointing at ``out_dir/fastdds.xml`` (``fastdds_profile_xml``) unless the user set one,
+    has a ``DEFAULT_FASTRTPS_PROFILES.xml`` in the working directory, or chose another RMW.
 
     Why: the plant waits at the end of a run until its readers acknowledged every
     ``/joint_states`` (so a recorder holds the whole run), and a reader acknowledges
@@ -385,7 +387,10 @@ def child_environment(out_dir: Path) -> dict[str, str]:
     """
     env = os.environ.copy()
     rmw = env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
-    if "FASTRTPS_DEFAULT_PROFILES_FILE" in env or not rmw.startswith("rmw_fastrtps"):
+    # Without the variable, Fast DDS reads this file of the working directory instead.
+    own_file = Path(USER_PROFILES_FILE).is_file()
+    if "FASTRTPS_DEFAULT_PROFILES_FILE" in env or own_file or not rmw.startswith(
+            "rmw_fastrtps"):
         return env
     profile = out_dir / "fastdds.xml"
     profile.write_text(fastdds_profile_xml(), encoding="utf-8")

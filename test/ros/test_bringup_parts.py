@@ -253,6 +253,10 @@ def test_the_children_get_a_writer_profile_unless_the_user_chose_one(tmp_path, m
     monkeypatch.setenv("FASTRTPS_DEFAULT_PROFILES_FILE", "/mine.xml")
     assert child_environment(tmp_path)["FASTRTPS_DEFAULT_PROFILES_FILE"] == "/mine.xml"
     monkeypatch.delenv("FASTRTPS_DEFAULT_PROFILES_FILE")
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "DEFAULT_FASTRTPS_PROFILES.xml").write_text("<dds/>")
+    assert "FASTRTPS_DEFAULT_PROFILES_FILE" not in child_environment(tmp_path)
+    (tmp_path / "DEFAULT_FASTRTPS_PROFILES.xml").unlink()
     monkeypatch.setenv("RMW_IMPLEMENTATION", "rmw_cyclonedds_cpp")
     assert "FASTRTPS_DEFAULT_PROFILES_FILE" not in child_environment(tmp_path)
 
