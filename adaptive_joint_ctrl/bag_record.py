@@ -61,6 +61,8 @@ DISCOVERY_PERIOD_S = 0.2
 # the reader knew it, although the writer already counted the reader as matched. A
 # caller that must lose nothing (the bring-up) waits for this line for every topic.
 MATCHED_LINE = "matched {topic}: recording its samples from here on"
+# The recorder's node name unless told otherwise.
+NODE_NAME = "bag_record"
 # After a stop signal: close once no message came for this long, or at the latest after
 # the drain limit (a publisher that never stops must not keep the recorder alive).
 DRAIN_QUIET_S = 0.3
@@ -158,7 +160,7 @@ class BagRecorder(Node):
 
     def __init__(self, output: str | Path, storage: str = "mcap", topics: Sequence[str] = (),
                  regex: str | None = None, custom_data: dict[str, str] | None = None,
-                 node_name: str = "bag_record", **kwargs: Any) -> None:
+                 node_name: str = NODE_NAME, **kwargs: Any) -> None:
         self._accept = TopicFilter(topics, regex)
         self.output = Path(output)
         check_output_path(self.output)  # before any ROS entity: fail fast and cleanly

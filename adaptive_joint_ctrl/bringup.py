@@ -36,6 +36,7 @@ from std_srvs.srv import Trigger
 from adaptive_joint_ctrl import conversions, scheduling
 from adaptive_joint_ctrl.bag_io import SCENARIO_KEY, step_times_s
 from adaptive_joint_ctrl.bag_record import MATCHED_LINE
+from adaptive_joint_ctrl.bag_record import NODE_NAME as RECORDER_NODE
 from adaptive_joint_ctrl.conversions import BadInput, DiagnosticArray, JointState, JointTrajectory
 from adaptive_joint_ctrl.core.law import LAW_STEP_IMPLEMENTATIONS
 from adaptive_joint_ctrl.core.scenario import Scenario, load_scenario
@@ -64,8 +65,6 @@ FINISH_ACK_TIMEOUT_S = 10.0
 # everything), a collector that fell behind takes what its history holds; the bring-up
 # gives up once its record has not grown for this long.
 RECORD_STALL_S = 10.0
-# The bag recorder's node (bag_record's default name).
-RECORDER_NODE = "bag_record"
 # The bound of the wait for every node's /diagnostics after the plant's end, s: two of
 # their publication periods (NodeDiagnostics).
 FINAL_DIAGNOSTICS_WAIT_S = 2.0
@@ -76,7 +75,9 @@ KILL_WAIT_S = 2.0
 # The children's writers ask their readers for acknowledgements this often, ns
 # (child_environment).
 HEARTBEAT_PERIOD_NS = 100_000_000
-# A profile file Fast DDS reads from the working directory when the variable is unset.
+# The variable that names Fast DDS's XML profile file, and the file it reads from the
+# working directory when the variable is unset.
+PROFILES_VARIABLE = "FASTRTPS_DEFAULT_PROFILES_FILE"
 USER_PROFILES_FILE = "DEFAULT_FASTRTPS_PROFILES.xml"
 # The children's participants announce themselves this often, ns (child_environment).
 ANNOUNCEMENT_PERIOD_NS = 300_000_000
@@ -389,12 +390,11 @@ def child_environment(out_dir: Path) -> dict[str, str]:
     rmw = env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
     # Without the variable, Fast DDS reads this file of the working directory instead.
     own_file = Path(USER_PROFILES_FILE).is_file()
-    if "FASTRTPS_DEFAULT_PROFILES_FILE" in env or own_file or not rmw.startswith(
-            "rmw_fastrtps"):
+    if PROFILES_VARIABLE in env or own_file or not rmw.startswith("rmw_fastrtps"):
         return env
     profile = out_dir / "fastdds.xml"
     profile.write_text(fastdds_profile_xml(), encoding="utf-8")
-    env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(profile)
+    env[PROFILES_VARIABLE] = str(profile)
     return env
 
 
@@ -408,17 +408,16 @@ def profile_for_first_participant(env: dict[str, str]) -> Iterator[None]:
     one before (a test). Its participant announcing itself every 0.3 s as well brought
     the nodes into its graph in ~1 s instead of ~3.6 s.
     """
-    key = "FASTRTPS_DEFAULT_PROFILES_FILE"
-    before = os.environ.get(key)
-    if key in env:
-        os.environ[key] = env[key]
+    before = os.environ.get(PROFILES_VARIABLE)
+    if PROFILES_VARIABLE in env:
+        os.environ[PROFILES_VARIABLE] = env[PROFILES_VARIABLE]
     try:
         yield
     finally:
         if before is None:
-            os.environ.pop(key, None)
+            os.environ.pop(PROFILES_VARIABLE, None)
         else:
-            os.environ[key] = before
+            os.environ[PROFILES_VARIABLE] = before
 
 
 def stop_children(children: Sequence[Child]) -> dict[str, int | None]:

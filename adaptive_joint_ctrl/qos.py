@@ -7,14 +7,14 @@ Every publisher is reliable, so the ``ros2 topic echo`` / ``ros2 topic hz`` defa
   keep-last ``CONTROL_LOOP_DEPTH`` (100) on the writer. The plant and the controllers only
   ever need the newest sample; the reason for the small depth is at the constant.
 - Per-step telemetry (``/joint_states``, ``/<joint>/controller_state``, ``/disturbance``,
-  ``/applied_effort``): reliable, volatile, keep-last ``TELEMETRY_DEPTH``. In lockstep the
-  plant never has more than one step in flight to the controllers, so the depth only
+  ``/applied_effort``, ``/clock``): reliable, volatile, keep-last ``TELEMETRY_DEPTH``. In
+  lockstep the plant never has more than one step in flight to the controllers, so the depth only
   matters to passive readers (a bag recorder, the bring-up's collector): it lets them fall
   that many steps behind without a loss. The writers' depth is the plant's and the
   controllers' ``record_depth`` parameter; a realtime bring-up sets it to the whole run
   (up to ``MAX_RECORD_DEPTH``), since a reader starved of CPU next to a ``SCHED_FIFO``
-  loop lost samples at 1000 (docs/performance.md). Such a reader of the control-loop topics keeps
-  the same depth in its own history, so its callbacks can lag as far; the writer's 100
+  loop lost samples at 1000 (docs/performance.md). Such a reader of the control-loop
+  topics keeps the same depth in its own history, so its callbacks can lag as far; the writer's 100
   only bound how far back a sample its transport dropped can be resent. For a slower
   reader the plant offers back-pressure (``ack_every_steps``, off by
   default): every so many steps it waits, bounded by ``ack_timeout``, until every
@@ -24,7 +24,7 @@ Every publisher is reliable, so the ``ros2 topic echo`` / ``ros2 topic hz`` defa
 - Reference (``/<joint>/reference``): reliable, transient-local, depth 1: a latched
   horizon that a controller started late still receives. ``ros2 topic echo`` needs
   ``--qos-durability transient_local`` to see a horizon published before it started.
-- Clock (``/clock``): reliable, volatile, depth 10; rclpy's time source subscribes
+- Clock (``/clock``): as the telemetry above; rclpy's time source subscribes
   best-effort, which matches.
 - Diagnostics and the external-torque input: reliable, volatile, depth 10 (the
   ``ros2 topic pub`` default).
@@ -77,12 +77,6 @@ def control_input_qos() -> QoSProfile:
 def reference_qos() -> QoSProfile:
     """Latched reference horizon."""
     return _reliable(1, DurabilityPolicy.TRANSIENT_LOCAL)
-
-
-def clock_qos(depth: int = 10) -> QoSProfile:
-    """Sim-time clock; ``depth`` is the plant's ``record_depth`` (a recorder records it
-    like the record topics)."""
-    return _reliable(depth)
 
 
 def default_qos() -> QoSProfile:

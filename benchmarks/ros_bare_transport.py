@@ -39,15 +39,15 @@ from adaptive_joint_ctrl.core.law import LawOutput
 from adaptive_joint_ctrl.node_diagnostics import LogHistogram
 from adaptive_joint_ctrl.qos import (
     TELEMETRY_DEPTH,
-    clock_qos,
     control_input_qos,
     control_loop_qos,
     telemetry_qos,
 )
 
 # Republish the awaited state after this long without progress (plant_sim's default
-# state_resend_period), s.
+# state_resend_period), checked this often (plant_sim's timeout timer), s.
 RESEND_S = 0.25
+RESEND_CHECK_S = 0.02
 
 
 class BarePlant:
@@ -63,8 +63,7 @@ class BarePlant:
                                                  control_loop_qos()) for j in joints]
         record_qos = telemetry_qos(record_depth)
         self._states = node.create_publisher(JointState, "/joint_states", record_qos)
-        self._clock = node.create_publisher(conversions.Clock, "/clock",
-                                            clock_qos(record_depth))
+        self._clock = node.create_publisher(conversions.Clock, "/clock", record_qos)
         self._applied = node.create_publisher(JointState, "/applied_effort", record_qos)
         self._disturbance = node.create_publisher(JointState, "/disturbance", record_qos)
         self._joint_buffers = [conversions.JointStateBuffer((j,)) for j in joints]
@@ -160,20 +159,27 @@ def run_plant(n_steps: int, joints: list[str]) -> None:
     print("stepping", flush=True)  # for a caller that measures the processes' CPU
     started, started_cpu = time.monotonic(), time.process_time()
     plant.publish_state()
-    resends = 0
-    step, stepped_at = plant.step, started
-    while plant.step < n_steps:
-        executor.spin_once(timeout_sec=RESEND_S)
+    resends = [0]
+    last_seen = [plant.step, started]
+
+    def resend_if_stuck() -> None:
+        # As plant_sim's state_resend_period, on a timer off the loop's path: a controller
+        # whose reader matched after the first state, or whose answer went out before its
+        # writer matched ours.
         now = time.monotonic()
-        if plant.step != step:
-            step, stepped_at = plant.step, now
-        elif now - stepped_at >= RESEND_S:
-            # As plant_sim's state_resend_period: a controller whose reader matched after
-            # the first state, or whose answer went out before its writer matched ours.
+        if plant.step != last_seen[0]:
+            last_seen[:] = [plant.step, now]
+        elif now - last_seen[1] >= RESEND_S:
             plant.publish_inputs()
-            resends, stepped_at = resends + 1, now
+            resends[0] += 1
+            last_seen[1] = now
+
+    node.create_timer(RESEND_CHECK_S, resend_if_stuck,
+                      clock=Clock(clock_type=ClockType.STEADY_TIME))
+    while plant.step < n_steps:
+        executor.spin_once(timeout_sec=0.5)
     report(n_steps, time.monotonic() - started, time.process_time() - started_cpu,
-           {"state_resends": str(resends)})
+           {"state_resends": str(resends[0])})
 
 
 def run_plant_realtime(n_ticks: int, period_s: float, joints: list[str],

@@ -40,7 +40,6 @@ from adaptive_joint_ctrl.node_diagnostics import LogHistogram, NodeDiagnostics, 
 from adaptive_joint_ctrl.qos import (
     MAX_RECORD_DEPTH,
     TELEMETRY_DEPTH,
-    clock_qos,
     control_input_qos,
     control_loop_qos,
     default_qos,
@@ -120,8 +119,7 @@ def base_params() -> tuple[RosParam, ...]:
         RosParam("record_depth", TELEMETRY_DEPTH, "keep-last depth of the /joint_states, "
                  "/applied_effort, /disturbance and /clock writers: how many steps a passive "
                  "reader (recorder, collector) may fall behind without a loss", 1,
-                 MAX_RECORD_DEPTH,
-                 read_only=True),
+                 MAX_RECORD_DEPTH, read_only=True),
         RosParam("ack_every_steps", 0, "lockstep back-pressure: every so many steps wait "
                  "until all readers acknowledged /joint_states; 0 = off", 0, 10**6),
         RosParam("ack_timeout", 1.0, "bound of one back-pressure wait, s", 1e-3, 60.0),
@@ -224,9 +222,9 @@ class PlantSimNode(Node):
         return "compiled" if wanted != "python" and compiled_step_available() else "python"
 
     def _create_interfaces(self) -> None:
+        # /clock too: a recorder records it like the record topics.
         record_qos = telemetry_qos(self._cfg["record_depth"])
-        self._clock_pub = self.create_publisher(conversions.Clock, "/clock",
-                                                clock_qos(self._cfg["record_depth"]))
+        self._clock_pub = self.create_publisher(conversions.Clock, "/clock", record_qos)
         self._states_pub = self.create_publisher(JointState, "/joint_states", record_qos)
         self._joint_pubs = [self.create_publisher(JointState, f"/{j}/joint_state",
                                                   control_loop_qos()) for j in self.joint_names]
