@@ -10,16 +10,16 @@ PACKAGE = "adaptive_joint_ctrl"
 # Executables: `ros2 run adaptive_joint_ctrl NAME` after colcon build, or NAME on PATH
 # after pip install.
 CONSOLE_SCRIPTS = [
-    "bag_record = adaptive_joint_ctrl.bag_record:main",
-    "bag_analyze = adaptive_joint_ctrl.bag_analyze:main",
-    "bag_replay = adaptive_joint_ctrl.bag_replay:main",
+    "bag_record = adaptive_joint_ctrl.nodes.bag_record:main",
+    "bag_analyze = adaptive_joint_ctrl.tools.bag_analyze:main",
+    "bag_replay = adaptive_joint_ctrl.nodes.bag_replay:main",
     "adaptive-joint-sim = adaptive_joint_ctrl.tools.sim_cli:main",
     "adaptive-joint-compare = adaptive_joint_ctrl.tools.compare_cli:main",
-    "joint_controller = adaptive_joint_ctrl.joint_controller:main",
+    "joint_controller = adaptive_joint_ctrl.nodes.joint_controller:main",
     "plant_sim = plant_sim.plant_sim_node:main",
-    "reference_generator = adaptive_joint_ctrl.reference_generator:main",
-    "computed_torque_controller = adaptive_joint_ctrl.computed_torque_controller:main",
-    "adaptive-joint-run = adaptive_joint_ctrl.bringup:main",
+    "reference_generator = adaptive_joint_ctrl.nodes.reference_generator:main",
+    "computed_torque_controller = adaptive_joint_ctrl.nodes.computed_torque_controller:main",
+    "adaptive-joint-run = adaptive_joint_ctrl.bringup.run:main",
 ]
 
 # The plant's held RK4 period in C, bit-identical to the Python one (plant_sim/model.py).
@@ -31,18 +31,12 @@ COMPILED_RK4 = Extension(
     extra_compile_args=["-O2", "-std=c99", "-ffp-contract=off", "-fno-fast-math",
                         "-fno-builtin"])
 
-# The thesis law's step in C, bit-identical to AdaptiveJointLaw (core/law.py), for the
-# controller node; optional and built with the same flags, for the same reason.
-COMPILED_LAW = Extension(
-    "adaptive_joint_ctrl.core._adaptive_law", ["adaptive_joint_ctrl/core/_adaptive_law.c"],
-    optional=True, extra_compile_args=COMPILED_RK4.extra_compile_args)
-
 setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(include=["adaptive_joint_ctrl", "adaptive_joint_ctrl.*",
                                     "plant_sim", "plant_sim.*"]),
-    ext_modules=[COMPILED_RK4, COMPILED_LAW],
+    ext_modules=[COMPILED_RK4],
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),

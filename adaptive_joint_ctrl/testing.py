@@ -24,13 +24,13 @@ from rclpy.context import Context
 from rclpy.parameter import Parameter
 
 from adaptive_joint_ctrl.core.scenario import Scenario
-from adaptive_joint_ctrl.node_diagnostics import release_context, release_nodes
-from adaptive_joint_ctrl.ros_params import (
+from adaptive_joint_ctrl.interface.parameters import (
     PLANT_NODE,
     REFERENCE_NODE,
     controller_node_name,
-    scenario_params,
 )
+from adaptive_joint_ctrl.interface.params_files import scenario_params
+from adaptive_joint_ctrl.runtime.diagnostics import release_context, release_nodes
 
 # Domain ids 1..200, started at an offset spread by process id, so that concurrent pytest
 # runs on one machine rarely meet (id 0, the default, is left to interactive use).
@@ -94,8 +94,8 @@ def scenario_nodes(scenario: Scenario, context: Context,
     collector or recorder), updated by per-node ``changes``; the nodes are keyed by node
     name, to be added to one executor.
     """
-    from adaptive_joint_ctrl.joint_controller import JointControllerNode
-    from adaptive_joint_ctrl.reference_generator import ReferenceGeneratorNode
+    from adaptive_joint_ctrl.nodes.joint_controller import JointControllerNode
+    from adaptive_joint_ctrl.nodes.reference_generator import ReferenceGeneratorNode
     from plant_sim.plant_sim_node import PlantSimNode
 
     params = {node: dict(section["ros__parameters"])

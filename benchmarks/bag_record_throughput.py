@@ -25,8 +25,8 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
-from adaptive_joint_ctrl.bag_io import list_topics
-from adaptive_joint_ctrl.bag_record import DRAIN_QUIET_S
+from adaptive_joint_ctrl.bags.bag_io import list_topics
+from adaptive_joint_ctrl.nodes.bag_record import DRAIN_QUIET_S
 
 TOPIC = "/bench/joint_states"
 
@@ -70,7 +70,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         bag = Path(tmp) / "bench"
         recorder = subprocess.Popen(
-            [sys.executable, "-m", "adaptive_joint_ctrl.bag_record", "--output", str(bag),
+            [sys.executable, "-m", "adaptive_joint_ctrl.nodes.bag_record", "--output", str(bag),
              "--storage", options.storage, "--topics", TOPIC], env=env)
         rclpy.init()
         node = Node("bag_record_bench")

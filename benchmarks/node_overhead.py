@@ -38,18 +38,14 @@ from rclpy.node import Node
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from ros_bare_transport import BareController, BarePlant  # noqa: E402
 
-from adaptive_joint_ctrl import conversions  # noqa: E402
-from adaptive_joint_ctrl.conversions import JointState  # noqa: E402
-from adaptive_joint_ctrl.core.law import built_law_steps  # noqa: E402
 from adaptive_joint_ctrl.core.reference import CycloidReference  # noqa: E402
 from adaptive_joint_ctrl.core.scenario import load_scenario  # noqa: E402
-from adaptive_joint_ctrl.qos import control_input_qos  # noqa: E402
-from adaptive_joint_ctrl.reference_generator import horizon  # noqa: E402
-from adaptive_joint_ctrl.ros_params import (  # noqa: E402
-    PLANT_NODE,
-    controller_node_name,
-    scenario_params,
-)
+from adaptive_joint_ctrl.interface import conversions  # noqa: E402
+from adaptive_joint_ctrl.interface.conversions import JointState  # noqa: E402
+from adaptive_joint_ctrl.interface.parameters import PLANT_NODE, controller_node_name
+from adaptive_joint_ctrl.interface.params_files import scenario_params
+from adaptive_joint_ctrl.interface.topics import control_input_qos  # noqa: E402
+from adaptive_joint_ctrl.nodes.reference_generator import horizon  # noqa: E402
 from adaptive_joint_ctrl.testing import overrides  # noqa: E402
 
 # Long enough that no timed step reaches the end of the run or of the reference.
@@ -101,11 +97,11 @@ def plant_steps(context: Context) -> tuple[Callable[[int], None], Callable[[int]
     return node_step, bare_step
 
 
-def controller_steps(context: Context, law_steps: list[str]
-                     ) -> tuple[dict[str, Callable[[int], None]], Callable[[int], None]]:
-    """({law step: node step}, bare step): the shoulder's controller answering the state
-    at step k, with its reference horizon held and a reader of its effort matched."""
-    from adaptive_joint_ctrl.joint_controller import JointControllerNode
+def controller_steps(context: Context
+                     ) -> tuple[Callable[[int], None], Callable[[int], None]]:
+    """(node step, bare step): the shoulder's controller answering the state at step k,
+    with its reference horizon held and a reader of its effort matched."""
+    from adaptive_joint_ctrl.nodes.joint_controller import JointControllerNode
 
     name = controller_node_name("shoulder")
     # sim4_all's shoulder reference (config/scenarios/sim4_all.yaml).
@@ -117,21 +113,17 @@ def controller_steps(context: Context, law_steps: list[str]
                                control_input_qos())
     executor = rclpy.experimental.EventsExecutor(context=context)
     executor.add_node(reader)
-    nodes = {}
-    for law_step in law_steps:
-        node = JointControllerNode(f"{name}_{law_step}", context=context,
-                                   parameter_overrides=overrides(
-                                       {**node_params(name), "law_step": law_step}))
-        node._on_reference(reference)
-        executor.add_node(node)
-        nodes[law_step] = node
+    node = JointControllerNode(name, context=context,
+                               parameter_overrides=overrides(node_params(name)))
+    node._on_reference(reference)
+    executor.add_node(node)
     deadline = time.monotonic() + 30.0
-    while any(n._readers_timer is not None for n in nodes.values()):  # its readers matched
+    while node._readers_timer is not None:  # its readers matched
         if time.monotonic() > deadline:
             raise RuntimeError("the controllers' effort reader did not match within 30 s")
         executor.spin_once(timeout_sec=0.05)
-    for node in (reader, *nodes.values()):
-        executor.remove_node(node)  # no events queue up while the steps are timed
+    for each in (reader, node):
+        executor.remove_node(each)  # no events queue up while the steps are timed
     state = conversions.JointStateBuffer(("shoulder",))
 
     def answering(on_state: Callable[[JointState], None]) -> Callable[[int], None]:
@@ -139,8 +131,7 @@ def controller_steps(context: Context, law_steps: list[str]
                                              (0.0,)))
 
     bare = BareController(Node("bare_controller", context=context), "shoulder")
-    return ({law_step: answering(node._on_state) for law_step, node in nodes.items()},
-            answering(bare.on_state))
+    return answering(node._on_state), answering(bare.on_state)
 
 
 def main() -> None:
@@ -161,13 +152,12 @@ def main() -> None:
         bare_us = best_us_per_step(bare_step, args.steps, args.repeats)
         print(f"plant step, hot: plant_sim {node_us:.1f} us, bare transport {bare_us:.1f} "
               f"us; the node adds {node_us - bare_us:.1f} us per step", flush=True)
-        node_steps, bare_step = controller_steps(context, list(built_law_steps()))
+        node_step, bare_step = controller_steps(context)
         bare_us = best_us_per_step(bare_step, args.steps, args.repeats)
-        for law_step, step in node_steps.items():
-            node_us = best_us_per_step(step, args.steps, args.repeats)
-            print(f"controller step, hot, {law_step} law: joint_controller {node_us:.1f} "
-                  f"us, bare transport {bare_us:.1f} us; the node adds "
-                  f"{node_us - bare_us:.1f} us per step", flush=True)
+        node_us = best_us_per_step(node_step, args.steps, args.repeats)
+        print(f"controller step, hot: joint_controller {node_us:.1f} us, bare transport "
+              f"{bare_us:.1f} us; the node adds {node_us - bare_us:.1f} us per step",
+              flush=True)
     finally:
         rclpy.try_shutdown(context=context)
 

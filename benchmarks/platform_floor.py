@@ -30,7 +30,7 @@ import time
 
 import numpy as np
 
-from adaptive_joint_ctrl import scheduling
+from adaptive_joint_ctrl.runtime import scheduling
 
 ROUND_TRIPS = 20000
 TIMER_S = 2.0
@@ -62,7 +62,7 @@ def empty_timer_cpu_us(period_s: float = 0.001) -> tuple[float, float]:
     import rclpy.experimental
     from rclpy.clock import Clock, ClockType
 
-    from adaptive_joint_ctrl.node_diagnostics import release_context
+    from adaptive_joint_ctrl.runtime.diagnostics import release_context
 
     context = rclpy.Context()
     rclpy.init(context=context)
@@ -93,7 +93,7 @@ def run_echo(name: str) -> None:
     import rclpy.experimental
     from sensor_msgs.msg import JointState
 
-    from adaptive_joint_ctrl.qos import control_input_qos, control_loop_qos
+    from adaptive_joint_ctrl.interface.topics import control_input_qos, control_loop_qos
 
     rclpy.init()
     try:
@@ -126,8 +126,8 @@ def smallest_loop(n_echoes: int, period_s: float | None) -> dict[str, float]:
     from ros_bare_transport import wait_for_graph  # this script's folder is on the path
     from sensor_msgs.msg import JointState
 
-    from adaptive_joint_ctrl.node_diagnostics import release_context
-    from adaptive_joint_ctrl.qos import control_input_qos, control_loop_qos
+    from adaptive_joint_ctrl.interface.topics import control_input_qos, control_loop_qos
+    from adaptive_joint_ctrl.runtime.diagnostics import release_context
 
     names = [f"echo{i}" for i in range(n_echoes)]
     echoes = [subprocess.Popen([sys.executable, __file__, "echo", n]) for n in names]

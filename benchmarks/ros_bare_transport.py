@@ -33,16 +33,17 @@ from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
-from adaptive_joint_ctrl import conversions, scheduling
-from adaptive_joint_ctrl.conversions import JointState
 from adaptive_joint_ctrl.core.law import LawOutput
-from adaptive_joint_ctrl.node_diagnostics import LogHistogram
-from adaptive_joint_ctrl.qos import (
+from adaptive_joint_ctrl.interface import conversions
+from adaptive_joint_ctrl.interface.conversions import JointState
+from adaptive_joint_ctrl.interface.topics import (
     TELEMETRY_DEPTH,
     control_input_qos,
     control_loop_qos,
     telemetry_qos,
 )
+from adaptive_joint_ctrl.runtime import scheduling
+from adaptive_joint_ctrl.runtime.diagnostics import LogHistogram
 
 # Republish the awaited state after this long without progress (plant_sim's default
 # state_resend_period), checked this often (plant_sim's timeout timer), s.

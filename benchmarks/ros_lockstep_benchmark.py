@@ -23,8 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from adaptive_joint_ctrl import conversions, scheduling
-from adaptive_joint_ctrl.bringup import (
+from adaptive_joint_ctrl.bringup.run import (
     BringUp,
     Child,
     realtime_record_depth,
@@ -32,16 +31,13 @@ from adaptive_joint_ctrl.bringup import (
     stop_children,
     system_commands,
 )
-from adaptive_joint_ctrl.core.law import (
-    AdaptiveLawConfig,
-    JointSample,
-    adaptive_joint_law,
-    built_law_steps,
-)
+from adaptive_joint_ctrl.core.law import AdaptiveJointLaw, AdaptiveLawConfig, JointSample
 from adaptive_joint_ctrl.core.reference import CycloidReference
 from adaptive_joint_ctrl.core.scenario import load_scenario
-from adaptive_joint_ctrl.reference_generator import horizon
-from adaptive_joint_ctrl.ros_params import write_params_file
+from adaptive_joint_ctrl.interface import conversions
+from adaptive_joint_ctrl.interface.params_files import write_params_file
+from adaptive_joint_ctrl.nodes.reference_generator import horizon
+from adaptive_joint_ctrl.runtime import scheduling
 
 HERE = Path(__file__).resolve().parent
 
@@ -134,17 +130,16 @@ def four_processes(name: str, duration: float, mode: str = "lockstep",
             stop_children(children)
 
 
-def system_run(name: str, duration: float, mode: str, realtime_priority: int = 0,
-               law_step: str = "auto") -> dict[str, str]:
+def system_run(name: str, duration: float, mode: str, realtime_priority: int = 0
+               ) -> dict[str, str]:
     scenario = load_scenario(name, {"timing.duration_s": duration})
     with tempfile.TemporaryDirectory() as out:
         bringup = BringUp(scenario, Path(out), timing_mode=mode, record_bag=False,
                           timeout_s=900.0, log=lambda _m: None,
-                          realtime_priority=realtime_priority, law_step=law_step)
+                          realtime_priority=realtime_priority)
         bringup.run()
     values = dict(bringup.record.plant_diagnostics)
     for node, diag in bringup.record.node_diagnostics.items():
-        values[f"{node} law_step"] = diag.get("law_step", "?")
         for figure in ("compute_us", "compute_cpu_us"):
             if f"{figure}_p50" in diag:
                 values[f"{node} {figure} p50/p99"] = (f"{diag[f'{figure}_p50']}/"
@@ -152,10 +147,9 @@ def system_run(name: str, duration: float, mode: str, realtime_priority: int = 0
     return values
 
 
-def law_compute_us(n_steps: int = 3000, repeats: int = 5, evict: bool = False,
-                   law_step: str = "python") -> tuple[float, float]:
-    """p50 and p99 of one controller step outside ROS: reference lookup plus law, the
-    law's step in ``python`` or ``compiled`` (``adaptive_joint_law``).
+def law_compute_us(n_steps: int = 3000, repeats: int = 5, evict: bool = False
+                   ) -> tuple[float, float]:
+    """p50 and p99 of one controller step outside ROS: reference lookup plus law.
 
     ``evict`` runs, between steps and untimed, what a loaded node does between two of
     its steps to the caches: reads 32 MB and runs unrelated Python (a JSON dump). Each
@@ -168,7 +162,7 @@ def law_compute_us(n_steps: int = 3000, repeats: int = 5, evict: bool = False,
     other = {str(i): [i, str(i)] for i in range(20000)}
     timings = []
     for _ in range(repeats if not evict else 1):
-        law = adaptive_joint_law(AdaptiveLawConfig(), law_step)
+        law = AdaptiveJointLaw(AdaptiveLawConfig())
         for k in range(n_steps):
             if evict:
                 junk.sum()
@@ -239,21 +233,15 @@ def realtime_rounds(scenario: str, seconds: float, periods: list[float],
             print(realtime_row(f"realtime {rate}, {scenario}, 4 processes, {policy}",
                                four_processes(scenario, seconds, "realtime", period,
                                               realtime_priority=priority)), flush=True)
-    # The Python law once, beside the default (compiled where built), in the bring-up
-    # whose in-node compute time is the least disturbed: the last, under SCHED_FIFO; then
-    # the default again, since the machine drifts between runs (A-B-A).
-    runs = [(priority, "auto") for priority in priorities] + [
-        (priorities[-1], "python"), (priorities[-1], "auto")]
-    for priority, law_step in runs:
+    for priority in priorities:
         policy = f"SCHED_FIFO {priority}" if priority else "default scheduler"
         label = f"realtime 1 kHz {scenario} through the bring-up (+ collector), {policy}"
         try:
-            rt = system_run(scenario, seconds, "realtime", priority, law_step)
+            rt = system_run(scenario, seconds, "realtime", priority)
         except RuntimeError as failed:  # a figure of its own: say it, and go on
-            print(f"{label}, law_step {law_step}: the bring-up failed: {failed}", flush=True)
+            print(f"{label}: the bring-up failed: {failed}", flush=True)
             continue
-        steps = sorted({v for k, v in rt.items() if k.endswith("controller law_step")})
-        print(f"{label}, {'/'.join(steps)} law step: "
+        print(f"{label}: "
               f"{rt['steps']} steps, state {rt.get('state')}, deadline misses "
               f"{rt['deadline_misses']} (rate {rt['deadline_miss_rate']}), latency "
               f"p50/p99/max {rt['latency_us_p50']}/{rt['latency_us_p99']}/"
@@ -296,13 +284,12 @@ def main() -> None:
               "are skipped", flush=True)
     realtime_rounds(args.realtime_scenario, args.realtime_s,
                     [float(p) for p in args.realtime_periods.split(",")], joints, priorities)
-    for law_step in built_law_steps():
-        p50, p99 = law_compute_us(law_step=law_step)
-        print(f"controller step (lookup + {law_step} law) outside ROS: p50 {p50:.2f} us, "
-              f"p99 {p99:.2f} us (target < 20 us)")
-        p50, p99 = law_compute_us(n_steps=1500, evict=True, law_step=law_step)
-        print(f"the same, caches evicted before each step (as in a loaded node): p50 "
-              f"{p50:.2f} us, p99 {p99:.2f} us", flush=True)
+    p50, p99 = law_compute_us()
+    print(f"controller step (lookup + law) outside ROS: p50 {p50:.2f} us, "
+          f"p99 {p99:.2f} us (target < 20 us)")
+    p50, p99 = law_compute_us(n_steps=1500, evict=True)
+    print(f"the same, caches evicted before each step (as in a loaded node): p50 "
+          f"{p50:.2f} us, p99 {p99:.2f} us", flush=True)
 
 
 if __name__ == "__main__":

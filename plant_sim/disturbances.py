@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -199,3 +200,21 @@ class DisturbanceSchedule:
         """Latest finite event time, s (0 when there are none)."""
         times = [t for t, _ in self.event_times() if math.isfinite(t)]
         return max(times, default=0.0)
+
+
+def disturbance_from_dict(item: Mapping[str, Any]) -> Disturbance:
+    """One entry of a scenario's ``disturbances`` list (also a plant node parameter)."""
+    values = dict(item)
+    kind = values.pop("type", None)
+    if kind == "payload_change":
+        return PayloadChange(float(values["t_s"]), float(values["payload_kg"]))
+    if kind == "gravity_scale":
+        return GravityScale(float(values["t_s"]), float(values["scale"]))
+    if kind == "random_torque":
+        joints = tuple(values.pop("joints", ()))
+        return RandomTorque(joints=joints, **values)
+    if kind == "constant_torque":
+        torques = {str(k): float(v) for k, v in values.pop("torques").items()}
+        return ConstantTorque(torques, **{k: float(v) for k, v in values.items()})
+    raise ValueError(f"unknown disturbance type {kind!r}; known: payload_change, "
+                     "gravity_scale, random_torque, constant_torque")

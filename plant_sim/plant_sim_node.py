@@ -32,12 +32,10 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
-from adaptive_joint_ctrl import conversions
-from adaptive_joint_ctrl.conversions import BadInput, JointState
-from adaptive_joint_ctrl.core.scenario import disturbance_from_dict
-from adaptive_joint_ctrl.core.simulation import DIVERGENCE_SPEED_RAD_S, PlantStepper
-from adaptive_joint_ctrl.node_diagnostics import LogHistogram, NodeDiagnostics, spin_node
-from adaptive_joint_ctrl.qos import (
+from adaptive_joint_ctrl.interface import conversions
+from adaptive_joint_ctrl.interface.conversions import BadInput, JointState
+from adaptive_joint_ctrl.interface.parameters import RosParam, refusal
+from adaptive_joint_ctrl.interface.topics import (
     MAX_RECORD_DEPTH,
     TELEMETRY_DEPTH,
     control_input_qos,
@@ -45,8 +43,9 @@ from adaptive_joint_ctrl.qos import (
     default_qos,
     telemetry_qos,
 )
-from adaptive_joint_ctrl.ros_params import RosParam, declare, refusal
-from plant_sim.disturbances import DisturbanceSchedule
+from adaptive_joint_ctrl.runtime.diagnostics import LogHistogram, NodeDiagnostics, spin_node
+from adaptive_joint_ctrl.runtime.params import declare
+from plant_sim.disturbances import DisturbanceSchedule, disturbance_from_dict
 from plant_sim.model import (
     HELD_STEP_IMPLEMENTATIONS,
     PlantConditions,
@@ -54,6 +53,7 @@ from plant_sim.model import (
     Puma560TwoLink,
     compiled_step_available,
 )
+from plant_sim.stepper import DIVERGENCE_SPEED_RAD_S, PlantStepper
 
 DUPLICATE_EFFORT = "duplicate_effort"
 PUBLISHER_CONFLICT = "effort_publisher_conflict"

@@ -13,10 +13,10 @@ from pathlib import Path
 
 import pytest
 
-from adaptive_joint_ctrl.bag_io import SCENARIO_KEY, read_custom_data, read_messages, stamp_ns
+from adaptive_joint_ctrl.bags.bag_io import SCENARIO_KEY, read_custom_data, read_messages, stamp_ns
 from adaptive_joint_ctrl.core.scenario import load_scenario
 from adaptive_joint_ctrl.core.simulation import simulate
-from adaptive_joint_ctrl.tools.run_output import metrics_dict
+from adaptive_joint_ctrl.output.run_files import metrics_dict
 
 DURATION_S = 0.3
 
@@ -54,7 +54,7 @@ def test_bringup_bag_holds_one_joint_states_per_step(tmp_path: Path) -> None:
         assert all(len(set(values)) == 1 for values in answers.values()), topic
     analysis = tmp_path / "analysis"
     analyzed = subprocess.run(
-        [sys.executable, "-m", "adaptive_joint_ctrl.bag_analyze", str(bag), "--out",
+        [sys.executable, "-m", "adaptive_joint_ctrl.tools.bag_analyze", str(bag), "--out",
          str(analysis)], capture_output=True, text=True, timeout=120)
     assert analyzed.returncode == 0, analyzed.stderr
     from_bag = json.loads((analysis / "metrics.json").read_text())

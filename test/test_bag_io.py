@@ -11,8 +11,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from adaptive_joint_ctrl import bag_analyze
-from adaptive_joint_ctrl.bag_io import (
+from adaptive_joint_ctrl.bags.bag_io import (
     BagError,
     list_topics,
     read_messages,
@@ -21,7 +20,8 @@ from adaptive_joint_ctrl.bag_io import (
 )
 from adaptive_joint_ctrl.core.scenario import load_scenario
 from adaptive_joint_ctrl.core.simulation import SimulationResult, simulate
-from adaptive_joint_ctrl.tools.run_output import metrics_dict
+from adaptive_joint_ctrl.output.run_files import metrics_dict
+from adaptive_joint_ctrl.tools import bag_analyze
 
 COLUMNS = ("theta_r", "theta", "thetadot_r", "thetadot", "effort", "applied_effort",
            "external_torque", "r", "k_i", "k_p", "k_d", "k_f")
@@ -65,7 +65,7 @@ def test_divergence_comes_back_from_the_plant_diagnostics(tmp_path: Path) -> Non
 def test_rows_follow_stamps_not_arrival_order(offline: SimulationResult, tmp_path: Path
                                               ) -> None:
     """Efforts recorded in reverse order still land on the step of their stamp."""
-    from adaptive_joint_ctrl.bag_io import MessageFactory, open_writer, system_default_qos
+    from adaptive_joint_ctrl.bags.bag_io import MessageFactory, open_writer, system_default_qos
 
     factory = MessageFactory()
     bag = tmp_path / "reordered"
@@ -100,7 +100,7 @@ def test_an_effort_lost_by_the_recorder_comes_from_controller_state(
     """As a realtime bag under SCHED_FIFO can hold it: most /<joint>/effort samples lost,
     /<joint>/controller_state (the same effort, a deeper writer) complete. Every step is
     still a row, with the effort the controller sent."""
-    from adaptive_joint_ctrl.bag_io import open_bag, open_writer
+    from adaptive_joint_ctrl.bags.bag_io import open_bag, open_writer
 
     bag = tmp_path / "lossy"
     writer = open_writer(bag)

@@ -33,8 +33,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from adaptive_joint_ctrl.bag_io import BagError, jazzy_typestore
-from adaptive_joint_ctrl.bag_record import BagRecorder, TopicFilter, run
+from adaptive_joint_ctrl.bags.bag_io import BagError, jazzy_typestore
+from adaptive_joint_ctrl.nodes.bag_record import BagRecorder, TopicFilter, run
 from adaptive_joint_ctrl.testing import reaped, spin_until
 
 RELIABLE_KEEP_ALL = QoSProfile(history=HistoryPolicy.KEEP_ALL,
@@ -248,7 +248,7 @@ def test_existing_and_unwritable_outputs_are_refused_before_ros(tmp_path: Path,
 def start_recorder(bag: Path, topic: str, preexec: Callable[[], None] | None = None
                    ) -> subprocess.Popen:
     return subprocess.Popen(
-        [sys.executable, "-m", "adaptive_joint_ctrl.bag_record", "--output", str(bag),
+        [sys.executable, "-m", "adaptive_joint_ctrl.nodes.bag_record", "--output", str(bag),
          "--topics", topic], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         preexec_fn=preexec)
 

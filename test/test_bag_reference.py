@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from adaptive_joint_ctrl.bag_io import (
+from adaptive_joint_ctrl.bags.bag_io import (
     JOINT_STATE_TYPE,
     TRAJECTORY_TYPE,
     BagError,
@@ -16,7 +16,7 @@ from adaptive_joint_ctrl.bag_io import (
     open_writer,
     system_default_qos,
 )
-from adaptive_joint_ctrl.bag_reference import load_bag_reference
+from adaptive_joint_ctrl.bags.bag_reference import load_bag_reference
 from adaptive_joint_ctrl.core.differentiation import (
     local_polynomial_derivatives,
     window_indices,

@@ -17,7 +17,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from trajectory_msgs.msg import JointTrajectory
 
-from adaptive_joint_ctrl.bag_io import BagError, write_simulation_bag
+from adaptive_joint_ctrl.bags.bag_io import BagError, write_simulation_bag
 from adaptive_joint_ctrl.core.scenario import load_scenario
 from adaptive_joint_ctrl.core.simulation import simulate
 
@@ -25,7 +25,7 @@ N_STEPS = 200
 
 
 def bag_generator(context: Context, bag: Path, topic: str = "/joint_states") -> Node:
-    from adaptive_joint_ctrl.reference_generator import ReferenceGeneratorNode
+    from adaptive_joint_ctrl.nodes.reference_generator import ReferenceGeneratorNode
 
     return ReferenceGeneratorNode("reference_generator", context=context, parameter_overrides=[
         Parameter("joints", value=["shoulder", "elbow"]), Parameter("source", value="bag"),

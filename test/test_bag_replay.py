@@ -26,23 +26,24 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from adaptive_joint_ctrl.bag_io import (
+from adaptive_joint_ctrl.bags.bag_io import (
     BagError,
     read_messages,
     read_run,
     stamp_ns,
     write_simulation_bag,
 )
-from adaptive_joint_ctrl.bag_record import BagRecorder
-from adaptive_joint_ctrl.bag_replay import (
+from adaptive_joint_ctrl.core.scenario import load_scenario
+from adaptive_joint_ctrl.core.simulation import simulate
+from adaptive_joint_ctrl.nodes.bag_record import BagRecorder
+from adaptive_joint_ctrl.nodes.bag_replay import (
     BagPlayer,
     load_recording,
     parse_remaps,
     parse_reply_pairs,
     release_time_s,
 )
-from adaptive_joint_ctrl.core.scenario import load_scenario
-from adaptive_joint_ctrl.core.simulation import simulate
+from adaptive_joint_ctrl.output.run_files import metrics_dict
 from adaptive_joint_ctrl.testing import (
     isolate_environment,
     new_context,
@@ -51,7 +52,6 @@ from adaptive_joint_ctrl.testing import (
     scenario_nodes,
     spin_until,
 )
-from adaptive_joint_ctrl.tools.run_output import metrics_dict
 
 SCENARIO = "sim1_p1"
 DURATION_S = 0.5
@@ -150,8 +150,9 @@ def test_lockstep_bag_reads_back_as_the_offline_run(lockstep_bag: Path) -> None:
 def test_controller_regression_replay_reproduces_recorded_efforts(
         lockstep_bag: Path, context: Context, executor: Any) -> None:
     """Recorded state and reference into a fresh controller: the same efforts to 1e-12."""
-    from adaptive_joint_ctrl.joint_controller import JointControllerNode
-    from adaptive_joint_ctrl.ros_params import controller_node_name, scenario_params
+    from adaptive_joint_ctrl.interface.parameters import controller_node_name
+    from adaptive_joint_ctrl.interface.params_files import scenario_params
+    from adaptive_joint_ctrl.nodes.joint_controller import JointControllerNode
 
     scenario = load_scenario(SCENARIO, {"timing.duration_s": DURATION_S})
     joint = "shoulder"
@@ -248,7 +249,7 @@ def test_bag_replay_executable_publishes_the_selection(lockstep_bag: Path, conte
     listener.create_subscription(JointState, "/cli/joint_states", got.append, qos, raw=True)
     executor.add_node(listener)
     process = subprocess.Popen(
-        [sys.executable, "-m", "adaptive_joint_ctrl.bag_replay", str(lockstep_bag), "--fast",
+        [sys.executable, "-m", "adaptive_joint_ctrl.nodes.bag_replay", str(lockstep_bag), "--fast",
          "--topics", "/joint_states", "--remap", "/joint_states:=/cli/joint_states",
          "--wait-for-subscribers", "--start-delay", "30"],
         stderr=subprocess.PIPE, text=True)
@@ -268,13 +269,13 @@ def test_executables_report_bad_bags_without_traceback(tmp_path: Path) -> None:
     import subprocess
     import sys
 
-    for module in ("bag_replay", "bag_analyze"):
-        extra = ["--out", str(tmp_path / "out")] if module == "bag_analyze" else []
+    for module in ("nodes.bag_replay", "tools.bag_analyze"):
+        extra = ["--out", str(tmp_path / "out")] if module == "tools.bag_analyze" else []
         done = subprocess.run([sys.executable, "-m", f"adaptive_joint_ctrl.{module}",
                                str(tmp_path / "missing"), *extra], capture_output=True,
                               text=True, timeout=60)
         assert done.returncode == 2, done.stderr
-        assert f"{module}: error: no bag at" in done.stderr
+        assert f"{module.split('.')[1]}: error: no bag at" in done.stderr
         assert "Traceback" not in done.stderr
 
 
@@ -285,7 +286,7 @@ def test_bag_analyze_on_the_lockstep_bag_matches_offline_metrics(lockstep_bag: P
     import sys
 
     out = tmp_path / "analysis"
-    done = subprocess.run([sys.executable, "-m", "adaptive_joint_ctrl.bag_analyze",
+    done = subprocess.run([sys.executable, "-m", "adaptive_joint_ctrl.tools.bag_analyze",
                            str(lockstep_bag), "--out", str(out), "--scenario", SCENARIO],
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
@@ -309,7 +310,7 @@ def test_documented_regression_workflow_with_the_executables(
     import subprocess
     import sys
 
-    from adaptive_joint_ctrl.ros_params import write_params_file
+    from adaptive_joint_ctrl.interface.params_files import write_params_file
 
     beside = Path(sys.executable).parent / "joint_controller"
     controller_exe = str(beside) if beside.exists() else shutil.which("joint_controller")
@@ -328,7 +329,7 @@ def test_documented_regression_workflow_with_the_executables(
          "--params-file", str(params)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
         text=True)
     replay = subprocess.Popen(
-        [sys.executable, "-m", "adaptive_joint_ctrl.bag_replay", str(lockstep_bag), "--fast",
+        [sys.executable, "-m", "adaptive_joint_ctrl.nodes.bag_replay", str(lockstep_bag), "--fast",
          "--topics", "/shoulder/joint_state", "/shoulder/reference",
          "--await-reply", "/shoulder/joint_state:/shoulder/effort", "--reply-readers", "1",
          "--reply-timeout", "30"], stderr=subprocess.PIPE, text=True)

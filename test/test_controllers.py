@@ -9,11 +9,7 @@ from numpy.testing import assert_allclose
 
 from adaptive_joint_ctrl.core.controllers import (
     DecentralizedController,
-    adaptive_config_from_params,
     build_joint_law,
-    flatten_params,
-    inertia_estimate_from_params,
-    inertia_parameter_specs,
     law_types,
 )
 from adaptive_joint_ctrl.core.law import (
@@ -21,7 +17,11 @@ from adaptive_joint_ctrl.core.law import (
     AdaptiveLawConfig,
     GainShaping,
     InertiaEstimate,
+    adaptive_config_from_params,
+    inertia_estimate_from_params,
+    inertia_parameter_specs,
 )
+from adaptive_joint_ctrl.core.params import flatten_params
 from adaptive_joint_ctrl.core.reference import ReferenceSample
 
 DT = 1e-3

@@ -17,25 +17,19 @@ from adaptive_joint_ctrl.core.law import (
     INTEGRATION_RULES,
     AdaptiveJointLaw,
     AdaptiveLawConfig,
-    CompiledAdaptiveJointLaw,
     GainShaping,
     InertiaEstimate,
     JointSample,
-    adaptive_joint_law,
-    built_law_steps,
-    compiled_law_available,
 )
 from plant_sim.model import PlantConditions, Puma560TwoLink
 
 DT = 1e-3
 
 
-@pytest.fixture(params=["python", pytest.param("compiled", marks=pytest.mark.skipif(
-    not compiled_law_available(), reason="core._adaptive_law was not built"))])
-def law_class(request):
-    """Both steps of the law face the same hand computations: the Python reference and
-    its compiled transliteration (core/_adaptive_law.c)."""
-    return AdaptiveJointLaw if request.param == "python" else CompiledAdaptiveJointLaw
+@pytest.fixture
+def law_class():
+    """The law under test (one source of truth: core/law.py)."""
+    return AdaptiveJointLaw
 
 # (e rad, edot rad/s, reference acceleration rad/s^2) for a few steps.
 INPUTS = [(1e-4, 2e-3, 3.0), (-2e-4, 5e-3, 2.5), (3e-4, -1e-3, -1.0), (0.0, 4e-3, 0.5)]
@@ -295,70 +289,3 @@ def test_bad_inertia_estimates_refused():
 def _bits(out) -> list:
     """An output's values, floats by their bits (NaN equals NaN, -0.0 differs from 0.0)."""
     return [v.hex() if isinstance(v, float) else v for v in out]
-
-
-# Every integration rule and shaping kind, both accelerator switches, with and without
-# the effort limit.
-COMPILED_CONFIGS = [
-    AdaptiveLawConfig(integration=rule, f1=GainShaping(kind, 0.3),
-                      f2=GainShaping("constant", 0.1), f3=GainShaping(kind, 0.02),
-                      accelerator_ki=k_i, accelerator_kf=k_f, effort_limit=limit)
-    for rule in INTEGRATION_RULES for kind in ("constant", "abs_r")
-    for k_i, k_f in ((True, True), (False, True), (True, False)) for limit in (None, 80.0)]
-
-
-@pytest.mark.skipif(not compiled_law_available(), reason="core._adaptive_law was not built")
-@pytest.mark.parametrize("config", COMPILED_CONFIGS)
-def test_compiled_step_equals_python_bit_for_bit(config):
-    """The same doubles at every step, far outside a controller's working range too:
-    errors over twelve decades, infinities, NaNs, signed zeros, the inertia and dt
-    varying; and the same integrals after."""
-    rng = np.random.default_rng(7)
-    specials = [0.0, -0.0, 1e-300, 1e200, -1e200, math.inf, -math.inf, math.nan]
-    python, compiled = AdaptiveJointLaw(config), CompiledAdaptiveJointLaw(config)
-    for i in range(400):
-        e, edot, acc = (float(v) for v in rng.uniform(-1, 1, 3) * 10.0 ** rng.uniform(-6, 6, 3))
-        if i % 50 == 49:
-            e = specials[(i // 50) % len(specials)]
-        dt, inertia = float(rng.uniform(1e-5, 0.02)), float(rng.uniform(0.1, 5.0))
-        assert _bits(compiled.update(e, edot, acc, dt, inertia)) == _bits(
-            python.update(e, edot, acc, dt, inertia)), (i, e, edot, acc)
-        sample = JointSample(*(float(v) for v in rng.uniform(-2, 2, 5)), inertia)
-        assert _bits(compiled.compute(sample, dt)) == _bits(python.compute(sample, dt))
-        assert type(compiled.compute(sample, dt)) is type(python.compute(sample, dt))
-    assert _bits(compiled.integrals) == _bits(python.integrals)
-
-
-@pytest.mark.skipif(not compiled_law_available(), reason="core._adaptive_law was not built")
-def test_compiled_config_replaced_mid_run_keeps_the_integrals():
-    """What a `ros2 param set` on a gain does in the node: the next step uses the new
-    parameters, from the integrals so far."""
-    python, compiled = AdaptiveJointLaw(), CompiledAdaptiveJointLaw()
-    for law in (python, compiled):
-        run(law, INPUTS)
-        law.config = law.config.with_changes(c0=3.0, integration="trapezoidal",
-                                             f1=GainShaping("abs_r", 0.5), effort_limit=1.0)
-    assert compiled.integrals == python.integrals != (0.0, 0.0, 0.0, 0.0)
-    assert compiled.config == python.config
-    assert_allclose(run(compiled, INPUTS * 3), run(python, INPUTS * 3), rtol=0.0, atol=0.0)
-
-
-def test_law_step_choice(monkeypatch):
-    from adaptive_joint_ctrl.core.controllers import build_joint_law
-    with pytest.raises(ValueError, match="law step"):
-        adaptive_joint_law(None, "numba")
-    with pytest.raises(ValueError, match="only for thesis_adaptive"):
-        build_joint_law("pid", {}, "compiled")
-    assert type(build_joint_law("pid", {}, "auto")).__name__ == "PidJointLaw"
-    expected = CompiledAdaptiveJointLaw if compiled_law_available() else AdaptiveJointLaw
-    assert type(build_joint_law("thesis_adaptive", {"k0": 0.5}, "auto")) is expected
-    assert build_joint_law("thesis_adaptive", {"k0": 0.5}, "auto").config.k0 == 0.5
-    assert type(build_joint_law("thesis_adaptive", {})) is AdaptiveJointLaw  # the default
-    assert built_law_steps() == (("python", "compiled") if compiled_law_available()
-                                 else ("python",))
-    monkeypatch.setattr("adaptive_joint_ctrl.core.law._adaptive_law", None)
-    assert not compiled_law_available()
-    assert built_law_steps() == ("python",)
-    assert type(adaptive_joint_law(None, "auto")) is AdaptiveJointLaw
-    with pytest.raises(RuntimeError, match="not built"):
-        adaptive_joint_law(None, "compiled")

@@ -152,14 +152,10 @@ def test_symlink_install_builds(tmp_path):
 
 
 def compiled_step_of(install: Path, cwd: Path) -> str:
-    """``plant_sim.model.compiled_step_available()`` and the module's path, then the
-    same of the compiled law (``core.law.compiled_law_available()``), as the install's
-    environment sees them."""
+    """``plant_sim.model.compiled_step_available()`` and the module's path, as the
+    install's environment sees them."""
     result = sourced(install, f"{sys.executable} -c \"import plant_sim.model as m; "
-                              f"import adaptive_joint_ctrl.core.law as law; "
-                              f"print(m.compiled_step_available(), m.__file__, "
-                              f"law.compiled_law_available(), "
-                              f"getattr(law._adaptive_law, '__file__', None))\"", cwd)
+                              f"print(m.compiled_step_available(), m.__file__)\"", cwd)
     assert result.returncode == 0, result.stderr
     return result.stdout.strip()
 
@@ -168,12 +164,10 @@ def compiled_step_of(install: Path, cwd: Path) -> str:
                     reason="this machine did not build plant_sim._puma_rk4 (no C compiler)")
 @pytest.mark.parametrize("symlink", [False, True])
 def test_colcon_builds_the_compiled_plant_step(install, tmp_path, symlink):
-    """Where pip built the optional C steps (the plant's RK4, the law's), colcon builds
-    them too, in both layouts."""
+    """Where pip built the optional C step of the plant's RK4, colcon builds it too, in
+    both layouts."""
     if symlink:
         install = build_workspace(tmp_path, "--symlink-install")
-    available, module_file, law_available, law_file = compiled_step_of(
-        install, tmp_path).split(" ")
-    assert available == law_available == "True"
-    for path in (module_file, law_file):
-        assert str(install.parent) in path, path  # not this checkout's copy
+    available, module_file = compiled_step_of(install, tmp_path).split(" ")
+    assert available == "True"
+    assert str(install.parent) in module_file, module_file  # not this checkout's copy

@@ -1,4 +1,4 @@
-"""SCHED_FIFO for a whole process (adaptive_joint_ctrl.scheduling), without ROS.
+"""SCHED_FIFO for a whole process (adaptive_joint_ctrl.runtime.scheduling), without ROS.
 
 The real policy is only ever set in a child process: a test runner under SCHED_FIFO
 could starve the machine.
@@ -13,7 +13,7 @@ import threading
 
 import pytest
 
-from adaptive_joint_ctrl import scheduling
+from adaptive_joint_ctrl.runtime import scheduling
 
 
 def test_thread_ids_list_a_new_thread():
@@ -67,7 +67,7 @@ def test_a_refusal_says_what_grants_the_policy():
 
 SET_IN_A_CHILD = """
 import os, threading
-from adaptive_joint_ctrl import scheduling
+from adaptive_joint_ctrl.runtime import scheduling
 stop = threading.Event()
 workers = [threading.Thread(target=stop.wait) for _ in range(3)]
 for w in workers:

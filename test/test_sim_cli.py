@@ -19,8 +19,8 @@ from numpy.testing import assert_allclose
 
 from adaptive_joint_ctrl.core.scenario import load_scenario
 from adaptive_joint_ctrl.core.simulation import simulate
-from adaptive_joint_ctrl.tools import run_output
-from adaptive_joint_ctrl.tools.plotting import plot_gains, plot_overlay, plot_run
+from adaptive_joint_ctrl.output import run_files
+from adaptive_joint_ctrl.output.plotting import plot_gains, plot_overlay, plot_run
 from adaptive_joint_ctrl.tools.sim_cli import main, progress_printer
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -72,8 +72,8 @@ def test_one_run_writes_the_three_documented_files(tmp_path, capsys):
 
 def test_csv_round_trip_is_bit_exact(tmp_path):
     result = simulate(load_scenario("sim3_drop", {"timing.duration_s": 1.6}))
-    run_output.write_run_outputs(result, tmp_path, settle_tolerance_rad=2e-3)
-    back, metrics = run_output.read_run_outputs(tmp_path)
+    run_files.write_run_outputs(result, tmp_path, settle_tolerance_rad=2e-3)
+    back, metrics = run_files.read_run_outputs(tmp_path)
     assert back.joint_names == result.joint_names
     assert back.scenario == "sim3_drop"
     assert back.event_times == result.event_times == [(1.5, "payload 0 kg")]
@@ -87,13 +87,13 @@ def test_reader_refuses_a_foreign_csv(tmp_path):
     path = tmp_path / "timeseries.csv"
     path.write_text("time,a.theta\n0.0,1.0\n")
     with pytest.raises(ValueError, match="header"):
-        run_output.read_timeseries_csv(path)
+        run_files.read_timeseries_csv(path)
 
 
 def test_non_finite_metrics_are_json_null():
     result = simulate(load_scenario("sim1_p1", {"timing.duration_s": 0.01}))
     result.effort[3, 0] = math.inf
-    values = run_output.metrics_dict(result)["joints"]["shoulder"]
+    values = run_files.metrics_dict(result)["joints"]["shoulder"]
     assert values["max_abs_effort"] is None
     assert values["effort_total_variation"] is None
     json.dumps(values, allow_nan=False)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from adaptive_joint_ctrl.core.scenario import load_scenario
-from adaptive_joint_ctrl.core.simulation import PlantStepper, simulate
+from adaptive_joint_ctrl.core.simulation import simulate
 from plant_sim.disturbances import (
     ConstantTorque,
     DisturbanceSchedule,
@@ -13,6 +13,7 @@ from plant_sim.disturbances import (
     RandomTorque,
 )
 from plant_sim.model import PlantConditions, Puma560TwoLink
+from plant_sim.stepper import PlantStepper
 
 
 def test_one_row_per_control_step_at_k_times_period():

@@ -48,8 +48,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
 from typing import Any
 
-from adaptive_joint_ctrl.core.controllers import ParameterSpec, flatten_params
 from adaptive_joint_ctrl.core.law import JointSample, LawOutput, clamp
+from adaptive_joint_ctrl.core.params import ParameterSpec, flatten_params
 
 ANTIWINDUP_STRATEGIES = ("none", "conditional_integration", "back_calculation")
 

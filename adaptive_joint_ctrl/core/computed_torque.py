@@ -24,15 +24,12 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-from adaptive_joint_ctrl.core.controllers import ParameterSpec, flatten_params
 from adaptive_joint_ctrl.core.law import LawOutput, clamp
+from adaptive_joint_ctrl.core.params import ParameterSpec, flatten_params
 from adaptive_joint_ctrl.core.reference import ReferenceSample
 from plant_sim.model import ArmModel, PlantConditions
-
-if TYPE_CHECKING:
-    from adaptive_joint_ctrl.core.scenario import Scenario
 
 ConditionsAt = Callable[[float], PlantConditions]
 
@@ -137,18 +134,15 @@ class ComputedTorqueController:
         return outputs
 
 
-def _gains_of(scenario: Scenario) -> list[JointGains]:
-    return [joint_gains_from_params(scenario.controller_params.get(name, {}))
-            for name in scenario.joint_names]
+def exact_computed_torque(model: ArmModel, gains: Sequence[JointGains],
+                          conditions_at: ConditionsAt) -> ComputedTorqueController:
+    """Computed torque told the plant's payload and gravity at every step
+    (``conditions_at``: the scenario's disturbance schedule)."""
+    return ComputedTorqueController(model, gains, conditions_at)
 
 
-def exact_computed_torque(scenario: Scenario) -> ComputedTorqueController:
-    """Computed torque told the scenario's payload and gravity schedule."""
-    schedule = scenario.schedule()
-    return ComputedTorqueController(scenario.model, _gains_of(scenario), schedule.conditions_at)
-
-
-def nominal_computed_torque(scenario: Scenario) -> ComputedTorqueController:
+def nominal_computed_torque(model: ArmModel, gains: Sequence[JointGains]
+                            ) -> ComputedTorqueController:
     """Computed torque with the model without payload at nominal gravity."""
     nominal = PlantConditions(payload_kg=0.0, gravity_scale=1.0)
-    return ComputedTorqueController(scenario.model, _gains_of(scenario), lambda _t: nominal)
+    return ComputedTorqueController(model, gains, lambda _t: nominal)

@@ -10,7 +10,7 @@ exactly, with its derivatives.
 
 Choosing the window: the fit's bias grows like ``h^(degree + 1 - m)`` for the m-th
 derivative and its noise like ``sigma / h^(m + 1/2)`` (h the window half-length), so a
-longer window trades bias for noise. The defaults of ``adaptive_joint_ctrl.bag_reference``
+longer window trades bias for noise. The defaults of ``adaptive_joint_ctrl.bags.bag_reference``
 (degree 3, 25 samples either side) are checked in test/test_bag_reference.py against the
 cycloid sampled at 1 kHz with noise.
 """

@@ -51,12 +51,14 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from adaptive_joint_ctrl.core.controllers import (
-    ParameterSpec,
+from adaptive_joint_ctrl.core.law import (
+    AdaptiveLawConfig,
+    JointSample,
+    LawOutput,
     adaptive_config_from_params,
-    flatten_params,
+    clamp,
 )
-from adaptive_joint_ctrl.core.law import AdaptiveLawConfig, JointSample, LawOutput, clamp
+from adaptive_joint_ctrl.core.params import ParameterSpec, flatten_params
 
 # G_max chosen for 1 ms sampling: p3 G_max dt = 800 * 0.25 * 1e-3 = 0.2 kg m^2, below
 # 2 m_eff = 0.54 kg m^2 of the antiphase mode (0.27 kg m^2 with 10 kg), with room for a

@@ -18,16 +18,13 @@ Every ``f_i`` is a nonnegative constant ``k'`` or ``k |r|`` (eq. 3.27).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
-from typing import NamedTuple, Protocol
+from typing import Any, NamedTuple, Protocol
 
-try:  # the optional compiled step (setup.py builds it where a C compiler is available)
-    from adaptive_joint_ctrl.core import _adaptive_law
-except ImportError:  # pragma: no cover - depends on the build machine
-    _adaptive_law = None
+from adaptive_joint_ctrl.core.params import ParameterSpec, check_known, flatten_params
 
 INTEGRATION_RULES = ("euler_backward", "euler_forward", "trapezoidal")
-LAW_STEP_IMPLEMENTATIONS = ("auto", "compiled", "python")
 
 
 @dataclass(frozen=True)
@@ -252,90 +249,6 @@ class AdaptiveJointLaw:
                            sample.ref_acceleration, dt, sample.inertia)
 
 
-def compiled_law_available() -> bool:
-    """Whether ``core._adaptive_law`` (the compiled step of the thesis law) was built."""
-    return _adaptive_law is not None
-
-
-def built_law_steps() -> tuple[str, ...]:
-    """The thesis law's steps this install can run: ``python``, and ``compiled`` where
-    it was built."""
-    return ("python", "compiled") if compiled_law_available() else ("python",)
-
-
-class CompiledAdaptiveJointLaw:
-    """``AdaptiveJointLaw`` with its step in C (``core/_adaptive_law.c``).
-
-    The same doubles as the Python law, bit for bit (``test_law.py`` compares them): the
-    C is a transliteration that keeps Python's order of operations. The Python law stays
-    the reference that the offline runner uses and a researcher edits; the controller
-    node takes this one where it was built (its ``law_step`` parameter), for the
-    per-step cost that docs/performance.md measures. A changed ``AdaptiveJointLaw`` then
-    no longer matches it, and the lockstep parity tests say so.
-
-    Parameters
-    ----------
-    config : AdaptiveLawConfig, optional
-        As ``AdaptiveJointLaw``.
-
-    Raises
-    ------
-    RuntimeError
-        Where the extension was not built.
-    """
-
-    def __init__(self, config: AdaptiveLawConfig | None = None) -> None:
-        if _adaptive_law is None:
-            raise RuntimeError("adaptive_joint_ctrl.core._adaptive_law was not built "
-                               "(no C compiler at install time?)")
-        self._compiled = _adaptive_law.Law(LawOutput)
-        # The C methods themselves: no Python frame in the step.
-        self.update = self._compiled.update
-        self.compute = self._compiled.compute
-        self.config = config if config is not None else AdaptiveLawConfig()
-
-    @property
-    def config(self) -> AdaptiveLawConfig:
-        """The law's parameters; a new value applies from the next step, keeping the
-        integrals."""
-        return self._config
-
-    @config.setter
-    def config(self, config: AdaptiveLawConfig) -> None:
-        def shaping(f: GainShaping) -> tuple[bool, float]:
-            return f.kind == "abs_r", f.value
-
-        self._compiled.configure(
-            config.p2, config.p3, config.c0, config.c1, config.c2, config.c3, config.k0,
-            *shaping(config.f1), *shaping(config.f2), *shaping(config.f3),
-            config.accelerator_ki, config.accelerator_kf,
-            INTEGRATION_RULES.index(config.integration),
-            0.0 if config.effort_limit is None else config.effort_limit)
-        self._config = config
-
-    def reset(self) -> None:
-        """Zero the four integrals, so every gain restarts from zero."""
-        self._compiled.reset()
-
-    @property
-    def integrals(self) -> tuple[float, float, float, float]:
-        """As ``AdaptiveJointLaw.integrals``."""
-        return self._compiled.integrals
-
-
-def adaptive_joint_law(config: AdaptiveLawConfig | None = None, implementation: str = "python"
-                       ) -> AdaptiveJointLaw | CompiledAdaptiveJointLaw:
-    """The thesis law with its step in ``python`` or ``compiled`` C, or ``auto``: compiled
-    where it was built, else Python. ``compiled`` raises ``RuntimeError`` where it was
-    not built."""
-    if implementation not in LAW_STEP_IMPLEMENTATIONS:
-        raise ValueError(f"law step must be one of {LAW_STEP_IMPLEMENTATIONS}, got "
-                         f"{implementation!r}")
-    if implementation == "compiled" or (implementation == "auto" and compiled_law_available()):
-        return CompiledAdaptiveJointLaw(config)
-    return AdaptiveJointLaw(config)
-
-
 @dataclass(frozen=True)
 class InertiaEstimate:
     """Effective joint inertia ``m_hat = constant + cos_coefficient cos(q_coupled)``.
@@ -371,3 +284,95 @@ class InertiaEstimate:
     def puma_elbow(cls, a3: float, payload_kg: float, link_m: float) -> InertiaEstimate:
         """Thesis eq. 5.1 for joint 2, a constant."""
         return cls(a3 + payload_kg * link_m ** 2)
+
+
+# --- parameters, as scenario files and ROS parameters name them -----------------------
+
+def adaptive_specs() -> tuple[ParameterSpec, ...]:
+    d = AdaptiveLawConfig()
+    specs = [
+        ParameterSpec("p2", d.p2, "weight of e in r = p2 e + p3 edot, 1/s^0", 1e-9, 1e9),
+        ParameterSpec("p3", d.p3, "weight of edot in r, s", 0.0, 1e9),
+        ParameterSpec("c0", d.c0, "adaptation rate of int r in K_i", 0.0, 1e9),
+        ParameterSpec("c1", d.c1, "adaptation rate of int r e in K_p", 0.0, 1e9),
+        ParameterSpec("c2", d.c2, "adaptation rate of int r edot in K_d", 0.0, 1e9),
+        ParameterSpec("c3", d.c3, "adaptation rate of int r a_r in K_f", 0.0, 1e9),
+        ParameterSpec("k0", d.k0, "convergence accelerator weight on |r| r in K_i",
+                      0.0, 1e9),
+    ]
+    for key, label in (("f1", "K_p"), ("f2", "K_d"), ("f3", "K_f")):
+        shaping: GainShaping = getattr(d, key)
+        specs.append(ParameterSpec(f"{key}.kind", shaping.kind,
+                                   f"{label} proportional term: constant k' or k |r|",
+                                   choices=("constant", "abs_r")))
+        specs.append(ParameterSpec(f"{key}.value", shaping.value,
+                                   f"{label} proportional term weight k' or k", 0.0, 1e9))
+    specs += [
+        ParameterSpec("accelerator_ki", d.accelerator_ki, "include k0 |r| r in K_i"),
+        ParameterSpec("accelerator_kf", d.accelerator_kf, "include f3 r a_r in K_f"),
+        ParameterSpec("integration", d.integration, "rule that advances the integrals",
+                      choices=INTEGRATION_RULES),
+        ParameterSpec("effort_limit", 0.0, "symmetric effort clamp, N m; 0 = none",
+                      0.0, 1e6),
+    ]
+    return tuple(specs)
+
+
+def adaptive_config_from_params(params: Mapping[str, Any]) -> AdaptiveLawConfig:
+    """An ``AdaptiveLawConfig`` from nested or dotted parameters; unknown names refused."""
+    flat = flatten_params(params)
+    check_known(flat, adaptive_specs(), "thesis_adaptive")
+    values: dict[str, Any] = {}
+    for key in ("p2", "p3", "c0", "c1", "c2", "c3", "k0"):
+        if key in flat:
+            values[key] = float(flat[key])
+    defaults = AdaptiveLawConfig()
+    for key in ("f1", "f2", "f3"):
+        base: GainShaping = getattr(defaults, key)
+        if f"{key}.kind" in flat or f"{key}.value" in flat:
+            values[key] = GainShaping(str(flat.get(f"{key}.kind", base.kind)),
+                                      float(flat.get(f"{key}.value", base.value)))
+    for key in ("accelerator_ki", "accelerator_kf"):
+        if key in flat:
+            if not isinstance(flat[key], bool):
+                raise ValueError(f"{key} must be true or false, got {flat[key]!r}")
+            values[key] = flat[key]
+    if "integration" in flat:
+        values["integration"] = str(flat["integration"])
+    limit = flat.get("effort_limit")
+    if limit is not None and float(limit) != 0.0:
+        values["effort_limit"] = float(limit)
+    return AdaptiveLawConfig(**values)
+
+
+def inertia_parameter_specs() -> tuple[ParameterSpec, ...]:
+    """Parameters of the chapter 5 inertia estimate (``inertia_estimate.*``)."""
+    return (
+        ParameterSpec("inertia_estimate.constant", 0.0,
+                      "m_hat = constant + cos_coefficient cos(q_coupled), kg m^2; 0 = off",
+                      0.0, 1e6),
+        ParameterSpec("inertia_estimate.cos_coefficient", 0.0,
+                      "cos term of the inertia estimate, kg m^2", -1e6, 1e6),
+        ParameterSpec("inertia_estimate.coupled_joint", "",
+                      "joint whose previous angle the estimate uses; empty = none"),
+    )
+
+
+def inertia_estimate_from_params(params: Mapping[str, Any] | None) -> InertiaEstimate | None:
+    """An ``InertiaEstimate`` from nested or dotted ``inertia_estimate`` values, or None.
+
+    Accepts ``{constant, cos_coefficient, coupled_joint}`` or the dotted names of
+    ``inertia_parameter_specs``; a constant of 0 means no estimate.
+    """
+    if not params:
+        return None
+    flat = flatten_params(params)
+    flat = {k if k.startswith("inertia_estimate.") else f"inertia_estimate.{k}": v
+            for k, v in flat.items()}
+    check_known(flat, inertia_parameter_specs(), "inertia estimate")
+    constant = float(flat.get("inertia_estimate.constant", 0.0))
+    if constant == 0.0:
+        return None
+    coupled = flat.get("inertia_estimate.coupled_joint") or None
+    return InertiaEstimate(constant, float(flat.get("inertia_estimate.cos_coefficient", 0.0)),
+                           coupled)

@@ -16,20 +16,18 @@ from typing import Any
 
 import yaml
 
+from adaptive_joint_ctrl.core import computed_torque
 from adaptive_joint_ctrl.core.controllers import (
     ArmController,
     DecentralizedController,
     build_joint_law,
-    inertia_estimate_from_params,
 )
+from adaptive_joint_ctrl.core.law import inertia_estimate_from_params
 from adaptive_joint_ctrl.core.reference import CycloidReference
 from plant_sim.disturbances import (
-    ConstantTorque,
     Disturbance,
     DisturbanceSchedule,
-    GravityScale,
-    PayloadChange,
-    RandomTorque,
+    disturbance_from_dict,
 )
 from plant_sim.model import ArmModel, PlantConditions, Puma560Params, Puma560TwoLink
 
@@ -126,14 +124,18 @@ class Scenario:
         return scenario_from_dict(raw)
 
 
+def _gains_of(scenario: Scenario) -> list[computed_torque.JointGains]:
+    return [computed_torque.joint_gains_from_params(scenario.controller_params.get(name, {}))
+            for name in scenario.joint_names]
+
+
 def arm_controller_builders() -> dict[str, Any]:
     """Centralized controller types, which see the whole arm: ``type -> build(scenario)``."""
-    # Imported here: computed_torque imports the core modules this one imports.
-    from adaptive_joint_ctrl.core import computed_torque
-
     return {
-        "computed_torque": computed_torque.exact_computed_torque,
-        "computed_torque_nominal": computed_torque.nominal_computed_torque,
+        "computed_torque": lambda scenario: computed_torque.exact_computed_torque(
+            scenario.model, _gains_of(scenario), scenario.schedule().conditions_at),
+        "computed_torque_nominal": lambda scenario: computed_torque.nominal_computed_torque(
+            scenario.model, _gains_of(scenario)),
     }
 
 
@@ -144,24 +146,6 @@ def _model_from_dict(plant: Mapping[str, Any]) -> ArmModel:
     params = Puma560Params(**{k: float(v) for k, v in plant.get("params", {}).items()})
     names = plant.get("joint_names", ["shoulder", "elbow"])
     return Puma560TwoLink(params, names)
-
-
-def disturbance_from_dict(item: Mapping[str, Any]) -> Disturbance:
-    """One entry of a scenario's ``disturbances`` list (also a plant node parameter)."""
-    values = dict(item)
-    kind = values.pop("type", None)
-    if kind == "payload_change":
-        return PayloadChange(float(values["t_s"]), float(values["payload_kg"]))
-    if kind == "gravity_scale":
-        return GravityScale(float(values["t_s"]), float(values["scale"]))
-    if kind == "random_torque":
-        joints = tuple(values.pop("joints", ()))
-        return RandomTorque(joints=joints, **values)
-    if kind == "constant_torque":
-        torques = {str(k): float(v) for k, v in values.pop("torques").items()}
-        return ConstantTorque(torques, **{k: float(v) for k, v in values.items()})
-    raise ValueError(f"unknown disturbance type {kind!r}; known: payload_change, "
-                     "gravity_scale, random_torque, constant_torque")
 
 
 def _effort_limits(plant: Mapping[str, Any], names: tuple[str, ...]) -> tuple[float | None, ...]:

@@ -29,8 +29,8 @@ matplotlib.use("Agg")  # files only, never a display: must precede pyplot
 
 import matplotlib.pyplot as plt  # noqa: E402
 
+from adaptive_joint_ctrl.output.plotting import plot_overlay  # noqa: E402
 from adaptive_joint_ctrl.tools import sweeps  # noqa: E402
-from adaptive_joint_ctrl.tools.plotting import plot_overlay  # noqa: E402
 
 DPI = 110
 

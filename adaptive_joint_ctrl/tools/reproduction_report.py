@@ -32,11 +32,14 @@ from typing import Any
 
 import numpy as np
 
-from adaptive_joint_ctrl.core.controllers import inertia_estimate_from_params
-from adaptive_joint_ctrl.core.law import AdaptiveJointLaw, AdaptiveLawConfig
+from adaptive_joint_ctrl.core.law import (
+    AdaptiveJointLaw,
+    AdaptiveLawConfig,
+    inertia_estimate_from_params,
+)
 from adaptive_joint_ctrl.core.scenario import Scenario, list_scenarios, load_scenario
 from adaptive_joint_ctrl.core.simulation import SimulationResult, simulate
-from adaptive_joint_ctrl.tools.plotting import plot_overlay, plot_run, plot_series
+from adaptive_joint_ctrl.output.plotting import plot_overlay, plot_run, plot_series
 from adaptive_joint_ctrl.tools.sim_cli import load_with_overrides
 
 REPO = Path(__file__).resolve().parents[2]

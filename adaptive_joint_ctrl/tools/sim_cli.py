@@ -10,7 +10,7 @@ No rclpy here. Usage::
     adaptive-joint-sim --list
 
 One scenario writes ``timeseries.csv``, ``metrics.json`` and ``figure.png`` into DIR
-(see ``adaptive_joint_ctrl.tools.run_output``); several write each into ``DIR/<name>/``
+(see ``adaptive_joint_ctrl.output.run_files``); several write each into ``DIR/<name>/``
 and a Markdown table of all metrics into ``DIR/metrics.md``. ``--set`` takes dotted paths
 into the scenario file, with YAML values (``--set plant.effort_limits.shoulder=186.4``).
 Progress goes to stderr when it is a terminal, unless ``--quiet``. Exit status: 0 when
@@ -38,7 +38,7 @@ from adaptive_joint_ctrl.core.scenario import (
     scenario_from_dict,
 )
 from adaptive_joint_ctrl.core.simulation import SimulationResult, simulate
-from adaptive_joint_ctrl.tools.run_output import metrics_dict, write_run_outputs
+from adaptive_joint_ctrl.output.run_files import metrics_dict, write_run_outputs
 
 # Top-level keys of a scenario file: an override elsewhere is a typo, refused.
 SCENARIO_KEYS = ("name", "description", "thesis_figure", "expect_divergence", "plant",

@@ -1,5 +1,5 @@
 # Generated from config/scenarios/sim2_p1.yaml by
-#   python -m adaptive_joint_ctrl.ros_params --write
+#   python -m adaptive_joint_ctrl.interface.params_files --write
 # Do not edit: a test checks this file against the scenario.
 plant_sim:
   ros__parameters:

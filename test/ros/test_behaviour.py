@@ -14,8 +14,6 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
-from adaptive_joint_ctrl import conversions
-from adaptive_joint_ctrl.conversions import DiagnosticArray, JointState, JointTrajectory
 from adaptive_joint_ctrl.core.controllers import build_joint_law, law_types
 from adaptive_joint_ctrl.core.law import (
     AdaptiveJointLaw,
@@ -25,10 +23,13 @@ from adaptive_joint_ctrl.core.law import (
 )
 from adaptive_joint_ctrl.core.reference import CycloidReference
 from adaptive_joint_ctrl.core.scenario import load_scenario
-from adaptive_joint_ctrl.joint_controller import JointControllerNode
-from adaptive_joint_ctrl.qos import control_input_qos, reference_qos, telemetry_qos
-from adaptive_joint_ctrl.reference_generator import horizon
-from adaptive_joint_ctrl.ros_params import PLANT_NODE, controller_params
+from adaptive_joint_ctrl.interface import conversions
+from adaptive_joint_ctrl.interface.conversions import DiagnosticArray, JointState, JointTrajectory
+from adaptive_joint_ctrl.interface.parameters import PLANT_NODE
+from adaptive_joint_ctrl.interface.params_files import controller_params
+from adaptive_joint_ctrl.interface.topics import control_input_qos, reference_qos, telemetry_qos
+from adaptive_joint_ctrl.nodes.joint_controller import JointControllerNode
+from adaptive_joint_ctrl.nodes.reference_generator import horizon
 from adaptive_joint_ctrl.testing import overrides, scenario_nodes, spin_until
 from plant_sim.plant_sim_node import PlantSimNode
 
@@ -455,7 +456,7 @@ def test_plant_republishes_a_state_nobody_answered(context, executor):
 def test_the_reference_is_republished_only_when_its_parameters_change(context):
     """spin_node declares realtime_priority after start-up; that must not publish the
     latched horizons again (a recorder subscribed in between recorded both)."""
-    from adaptive_joint_ctrl.reference_generator import ReferenceGeneratorNode
+    from adaptive_joint_ctrl.nodes.reference_generator import ReferenceGeneratorNode
 
     node = ReferenceGeneratorNode(context=context)
     assert node.diagnostics.counters["publications"] == 1

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from rclpy.node import Node
 
-from adaptive_joint_ctrl import conversions
+from adaptive_joint_ctrl.interface import conversions
 
 BENCHMARKS = Path(__file__).resolve().parents[2] / "benchmarks"
 sys.path.insert(0, str(BENCHMARKS))
@@ -27,7 +27,7 @@ def test_node_overhead_runs_and_prints_every_figure(domain_id):
     lines = [line for line in proc.stdout.splitlines() if "the node adds" in line]
     assert len(lines) >= 2, proc.stdout
     assert lines[0].startswith("plant step, hot: plant_sim ")
-    assert any("controller step, hot, python law" in line for line in lines)
+    assert any(line.startswith("controller step, hot: joint_controller ") for line in lines)
 
 
 def test_the_bare_plant_steps_on_answers_to_its_current_step_only(context):

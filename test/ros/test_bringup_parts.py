@@ -11,20 +11,18 @@ import rclpy.experimental
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
-from adaptive_joint_ctrl import conversions
-from adaptive_joint_ctrl.bringup import (
-    BringUp,
+from adaptive_joint_ctrl.bringup.run import (
     RunCollector,
     RunRecord,
-    build_parser,
     call_trigger,
     system_commands,
 )
-from adaptive_joint_ctrl.conversions import JointState
 from adaptive_joint_ctrl.core.scenario import load_scenario
-from adaptive_joint_ctrl.node_diagnostics import release_context
-from adaptive_joint_ctrl.qos import telemetry_qos
-from adaptive_joint_ctrl.ros_params import PLANT_NODE, controller_node_name
+from adaptive_joint_ctrl.interface import conversions
+from adaptive_joint_ctrl.interface.conversions import JointState
+from adaptive_joint_ctrl.interface.parameters import PLANT_NODE, controller_node_name
+from adaptive_joint_ctrl.interface.topics import telemetry_qos
+from adaptive_joint_ctrl.runtime.diagnostics import release_context
 from adaptive_joint_ctrl.testing import new_context, spin_until
 
 PERIOD_NS = 1_000_000
@@ -192,10 +190,9 @@ def test_the_bring_up_gives_up_on_a_record_that_stopped_growing(tmp_path, monkey
     the wait with what it misses, not the whole run's timeout."""
     from types import SimpleNamespace
 
-    import pytest
     from rclpy.task import Future
 
-    from adaptive_joint_ctrl import bringup
+    from adaptive_joint_ctrl.bringup import run as bringup
     from adaptive_joint_ctrl.core.scenario import load_scenario
 
     monkeypatch.setattr(bringup, "RECORD_STALL_S", 0.2)
@@ -213,24 +210,14 @@ def test_the_bring_up_gives_up_on_a_record_that_stopped_growing(tmp_path, monkey
         runner._wait_for_record(idle, collector)
 
 
-def test_the_law_step_reaches_every_controller_command(tmp_path):
+def test_realtime_runs_ask_for_a_record_depth_of_the_whole_run(tmp_path):
     scenario = load_scenario("sim4_all")
-    commands = dict(system_commands(scenario, tmp_path / "params.yaml", "lockstep", 0,
-                                    law_step="python"))
-    for joint in scenario.joint_names:
-        assert "law_step:=python" in commands[controller_node_name(joint)]
-    assert not any(part.startswith("law_step") for part in commands[PLANT_NODE])
+    commands = dict(system_commands(scenario, tmp_path / "params.yaml", "lockstep", 0))
     # Lockstep keeps the default record depth; realtime asks for the whole run.
     assert not any(part.startswith("record_depth") for part in commands[PLANT_NODE])
     realtime = dict(system_commands(scenario, tmp_path / "params.yaml", "realtime", 0))
     for name in (PLANT_NODE, *map(controller_node_name, scenario.joint_names)):
         assert "record_depth:=3001" in realtime[name], name
-    defaults = dict(system_commands(scenario, tmp_path / "params.yaml", "lockstep", 0))
-    assert "law_step:=auto" in defaults[controller_node_name("shoulder")]
-    assert build_parser().parse_args(["sim4_all", "--law-step", "python"]).law_step == "python"
-    assert BringUp(scenario, tmp_path, law_step="compiled").law_step == "compiled"
-    with pytest.raises(ValueError, match="--law-step"):
-        BringUp(scenario, tmp_path, law_step="numba")
 
 
 def test_the_children_get_a_writer_profile_unless_the_user_chose_one(tmp_path, monkeypatch):
@@ -238,7 +225,7 @@ def test_the_children_get_a_writer_profile_unless_the_user_chose_one(tmp_path, m
     bring-up's processes; a user's own profile file, or another RMW, is left alone."""
     import xml.etree.ElementTree as ET
 
-    from adaptive_joint_ctrl.bringup import child_environment
+    from adaptive_joint_ctrl.bringup.run import child_environment
 
     monkeypatch.delenv("FASTRTPS_DEFAULT_PROFILES_FILE", raising=False)
     monkeypatch.delenv("RMW_IMPLEMENTATION", raising=False)
@@ -262,7 +249,7 @@ def test_the_children_get_a_writer_profile_unless_the_user_chose_one(tmp_path, m
 
 
 def test_the_collector_gets_the_profile_only_while_its_participant_is_made(monkeypatch):
-    from adaptive_joint_ctrl.bringup import profile_for_first_participant
+    from adaptive_joint_ctrl.bringup.run import profile_for_first_participant
 
     key = "FASTRTPS_DEFAULT_PROFILES_FILE"
     monkeypatch.delenv(key, raising=False)

@@ -7,12 +7,13 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from adaptive_joint_ctrl.bringup import RunCollector, result_from_record
-from adaptive_joint_ctrl.computed_torque_controller import ComputedTorqueControllerNode
+from adaptive_joint_ctrl.bringup.run import RunCollector, result_from_record
 from adaptive_joint_ctrl.core.scenario import load_scenario
 from adaptive_joint_ctrl.core.simulation import simulate
-from adaptive_joint_ctrl.reference_generator import ReferenceGeneratorNode
-from adaptive_joint_ctrl.ros_params import PLANT_NODE, REFERENCE_NODE, scenario_params
+from adaptive_joint_ctrl.interface.parameters import PLANT_NODE, REFERENCE_NODE
+from adaptive_joint_ctrl.interface.params_files import scenario_params
+from adaptive_joint_ctrl.nodes.computed_torque_controller import ComputedTorqueControllerNode
+from adaptive_joint_ctrl.nodes.reference_generator import ReferenceGeneratorNode
 from adaptive_joint_ctrl.testing import overrides
 from plant_sim.plant_sim_node import PlantSimNode
 
@@ -68,7 +69,7 @@ def test_lockstep_parity_with_the_offline_run(knowledge, controller_type, contex
 
 def test_record_depth_sizes_the_controller_state_writers(context):
     """As joint_controller's: a realtime run that is recorded keeps the whole run."""
-    from adaptive_joint_ctrl.qos import TELEMETRY_DEPTH
+    from adaptive_joint_ctrl.interface.topics import TELEMETRY_DEPTH
 
     node = ComputedTorqueControllerNode(context=context, parameter_overrides=overrides(
         {"record_depth": 5001}))
@@ -88,7 +89,7 @@ def test_refuses_mismatched_arrays(context):
 def test_joint_controller_offers_the_baselines_as_controller_type(law_type, context):
     """The registry entries become joint_controller parameters with their descriptors."""
     from adaptive_joint_ctrl.core.controllers import law_types
-    from adaptive_joint_ctrl.joint_controller import JointControllerNode
+    from adaptive_joint_ctrl.nodes.joint_controller import JointControllerNode
 
     node = JointControllerNode("shoulder_controller", context=context,
                                parameter_overrides=overrides({

@@ -6,11 +6,10 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from adaptive_joint_ctrl.bringup import RunCollector, result_from_record
-from adaptive_joint_ctrl.core.law import compiled_law_available
+from adaptive_joint_ctrl.bringup.run import RunCollector, result_from_record
 from adaptive_joint_ctrl.core.scenario import load_scenario
 from adaptive_joint_ctrl.core.simulation import simulate
-from adaptive_joint_ctrl.ros_params import PLANT_NODE, controller_node_name
+from adaptive_joint_ctrl.interface.parameters import PLANT_NODE
 from adaptive_joint_ctrl.testing import scenario_nodes
 from plant_sim.model import compiled_step_available
 
@@ -35,10 +34,6 @@ def test_lockstep_parity_in_one_process(name, duration, context, executor):
     offline = simulate(scenario)
     nodes, collector, online = run_in_process(
         scenario, context, executor, {PLANT_NODE: {"extra_subscribers": 1}})
-    # The nodes' default step (compiled where built) against the offline Python law.
-    default_step = "compiled" if compiled_law_available() else "python"
-    assert {nodes[controller_node_name(j)].law_step for j in scenario.joint_names} == {
-        default_step}
     assert len(online.t) == len(offline.t) == scenario.timing.n_steps
     assert_allclose(online.t, offline.t, rtol=0, atol=0)  # k * period, as offline
     assert_allclose(online.theta, offline.theta, rtol=0, atol=1e-9)
@@ -75,28 +70,3 @@ def test_plant_refuses_a_compiled_step_that_was_not_built(context, monkeypatch):
         scenario_nodes(scenario, context, {PLANT_NODE: {"plant_step": "compiled"}})
 
 
-@pytest.mark.skipif(not compiled_law_available(), reason="core._adaptive_law was not built")
-@pytest.mark.parametrize("law_step", ["compiled", "python"])
-def test_either_law_step_gives_the_offline_run_exactly(law_step, context, executor):
-    """The compiled law in the controllers, or the Python one, against the offline runner
-    (always the Python law): the same doubles, every step."""
-    scenario = load_scenario("sim4_all", {"timing.duration_s": 3.0})
-    offline = simulate(scenario)
-    controllers = {controller_node_name(j): {"law_step": law_step}
-                   for j in scenario.joint_names}
-    nodes, _, online = run_in_process(scenario, context, executor, {
-        PLANT_NODE: {"extra_subscribers": 1}, **controllers})
-    assert {nodes[name].law_step for name in controllers} == {law_step}
-    for field in ("theta", "thetadot", "effort", "k_i", "k_p", "k_d", "k_f", "r"):
-        assert_allclose(getattr(online, field), getattr(offline, field), rtol=0, atol=0,
-                        err_msg=field)
-
-
-def test_controller_refuses_a_compiled_law_that_was_not_built(context, monkeypatch):
-    monkeypatch.setattr("adaptive_joint_ctrl.core.law._adaptive_law", None)
-    scenario = load_scenario("sim1_p1", {"timing.duration_s": 0.1})
-    with pytest.raises(ValueError, match="law_step is 'compiled'"):
-        scenario_nodes(scenario, context, {controller_node_name("shoulder"): {
-            "law_step": "compiled"}})
-    nodes = scenario_nodes(scenario, context)  # auto falls back to the Python law
-    assert nodes[controller_node_name("shoulder")].law_step == "python"

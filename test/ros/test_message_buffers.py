@@ -13,9 +13,9 @@ import pytest
 from numpy.testing import assert_allclose
 from rclpy.serialization import deserialize_message, serialize_message
 
-from adaptive_joint_ctrl import conversions
 from adaptive_joint_ctrl.core.law import LawOutput
-from adaptive_joint_ctrl.node_diagnostics import LogHistogram
+from adaptive_joint_ctrl.interface import conversions
+from adaptive_joint_ctrl.runtime.diagnostics import LogHistogram
 
 STAMPS_NS = (0, 999_999_999, 1_000_000_000, 123_456_789_012)
 

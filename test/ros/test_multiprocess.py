@@ -12,10 +12,10 @@ from pathlib import Path
 import pytest
 from numpy.testing import assert_allclose
 
-from adaptive_joint_ctrl.bringup import BringUp, executable
+from adaptive_joint_ctrl.bringup.run import BringUp, executable
 from adaptive_joint_ctrl.core.scenario import load_scenario
 from adaptive_joint_ctrl.core.simulation import simulate
-from adaptive_joint_ctrl.node_diagnostics import TEAR_DOWN_ABANDONED, TEAR_DOWN_LIMIT_S
+from adaptive_joint_ctrl.runtime.diagnostics import TEAR_DOWN_ABANDONED, TEAR_DOWN_LIMIT_S
 from adaptive_joint_ctrl.testing import reaped
 
 BIN = Path(sys.executable).parent
@@ -55,7 +55,7 @@ def test_bringup_cli_writes_outputs(domain_id, tmp_path):
     assert (out / "timeseries.csv").is_file() and (out / "figure.png").is_file()
     # The same files as the offline runner's, byte for byte: the controllers' compiled
     # law against the offline Python one, and the step times k * period.
-    from adaptive_joint_ctrl.tools.run_output import write_run_outputs
+    from adaptive_joint_ctrl.output.run_files import write_run_outputs
     written = write_run_outputs(offline_result, tmp_path / "offline")
     for name in ("timeseries.csv", "metrics.json"):
         assert (out / name).read_bytes() == (written[name.split(".")[0]]).read_bytes(), name
@@ -85,7 +85,7 @@ def test_clean_shutdown_on_signal(exe, sig, domain_id):
 HANGING_NODE = """
 import threading
 from rclpy.node import Node
-from adaptive_joint_ctrl.node_diagnostics import spin_node
+from adaptive_joint_ctrl.runtime.diagnostics import spin_node
 
 class HangsInDestroy(Node):
     def __init__(self):

@@ -9,20 +9,18 @@ import yaml
 
 from adaptive_joint_ctrl.core.controllers import law_types
 from adaptive_joint_ctrl.core.scenario import list_scenarios, load_scenario
-from adaptive_joint_ctrl.node_diagnostics import Counters, RateLimiter
-from adaptive_joint_ctrl.ros_params import (
+from adaptive_joint_ctrl.interface.parameters import RosParam, law_params, refusal
+from adaptive_joint_ctrl.interface.params_files import (
     PARAMS_DIR,
-    RosParam,
-    law_params,
     params_file_text,
-    refusal,
     stale_params_files,
 )
+from adaptive_joint_ctrl.runtime.diagnostics import Counters, RateLimiter
 
 
 def test_every_scenario_has_an_up_to_date_params_file():
     assert stale_params_files() == [], (
-        "run: .venv/bin/python -m adaptive_joint_ctrl.ros_params --write")
+        "run: .venv/bin/python -m adaptive_joint_ctrl.interface.parameters --write")
 
 
 def test_params_file_reproduces_the_scenario_values():

@@ -10,8 +10,13 @@ from __future__ import annotations
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-from adaptive_joint_ctrl.conversions import Clock, DiagnosticArray, JointState, JointTrajectory
 from adaptive_joint_ctrl.core.scenario import load_scenario
+from adaptive_joint_ctrl.interface.conversions import (
+    Clock,
+    DiagnosticArray,
+    JointState,
+    JointTrajectory,
+)
 from adaptive_joint_ctrl.testing import scenario_nodes, spin_until
 
 TOPICS = {"/joint_states": JointState, "/clock": Clock, "/applied_effort": JointState,
@@ -49,7 +54,7 @@ def test_cli_default_qos_matches_every_topic(context, executor):
 def test_control_loop_writers_keep_a_short_history(context):
     """The loop's writers (/<joint>/joint_state, /<joint>/effort) keep CONTROL_LOOP_DEPTH
     samples, the record topics TELEMETRY_DEPTH (adaptive_joint_ctrl/qos.py says why)."""
-    from adaptive_joint_ctrl.qos import CONTROL_LOOP_DEPTH, TELEMETRY_DEPTH
+    from adaptive_joint_ctrl.interface.topics import CONTROL_LOOP_DEPTH, TELEMETRY_DEPTH
 
     scenario = load_scenario("sim1_p1", {"timing.duration_s": 0.2})
     nodes = scenario_nodes(scenario, context)
@@ -64,7 +69,8 @@ def test_control_loop_writers_keep_a_short_history(context):
 
 
 def _reference(scenario):
-    from adaptive_joint_ctrl.conversions import ReferenceSample, reference_msg
+    from adaptive_joint_ctrl.core.reference import ReferenceSample
+    from adaptive_joint_ctrl.interface.conversions import reference_msg
 
     return reference_msg("shoulder", 0, [0, scenario.timing.control_period_ns],
                          [ReferenceSample(0.0, 0.0, 0.0)] * 2)
@@ -73,8 +79,12 @@ def _reference(scenario):
 def test_record_writers_keep_what_record_depth_asks(context):
     """A realtime bring-up sizes the record writers to the run (bringup.realtime_record_depth);
     the loop's writers keep their short history."""
-    from adaptive_joint_ctrl.bringup import realtime_record_depth
-    from adaptive_joint_ctrl.qos import CONTROL_LOOP_DEPTH, MAX_RECORD_DEPTH, TELEMETRY_DEPTH
+    from adaptive_joint_ctrl.bringup.run import realtime_record_depth
+    from adaptive_joint_ctrl.interface.topics import (
+        CONTROL_LOOP_DEPTH,
+        MAX_RECORD_DEPTH,
+        TELEMETRY_DEPTH,
+    )
 
     assert realtime_record_depth(3000) == 3001
     assert realtime_record_depth(10) == TELEMETRY_DEPTH

@@ -6,13 +6,13 @@ import numpy as np
 from numpy.testing import assert_allclose
 from rclpy.node import Node
 
-from adaptive_joint_ctrl import conversions
-from adaptive_joint_ctrl.bringup import RunCollector, result_from_record
-from adaptive_joint_ctrl.conversions import JointState
+from adaptive_joint_ctrl.bringup.run import RunCollector, result_from_record
 from adaptive_joint_ctrl.core.scenario import load_scenario
 from adaptive_joint_ctrl.core.simulation import simulate
-from adaptive_joint_ctrl.qos import telemetry_qos
-from adaptive_joint_ctrl.ros_params import PLANT_NODE
+from adaptive_joint_ctrl.interface import conversions
+from adaptive_joint_ctrl.interface.conversions import JointState
+from adaptive_joint_ctrl.interface.parameters import PLANT_NODE
+from adaptive_joint_ctrl.interface.topics import telemetry_qos
 from adaptive_joint_ctrl.testing import scenario_nodes, spin_until
 
 
@@ -140,7 +140,7 @@ def test_start_up_objects_are_frozen_out_of_the_collector():
     """spin_node freezes what the start-up built, so no later collection scans it."""
     import gc
 
-    from adaptive_joint_ctrl.node_diagnostics import freeze_start_up_objects
+    from adaptive_joint_ctrl.runtime.diagnostics import freeze_start_up_objects
 
     built_at_start_up = [[] for _ in range(100)]
     try:

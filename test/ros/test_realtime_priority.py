@@ -17,11 +17,12 @@ from pathlib import Path
 import pytest
 from rclpy.parameter import Parameter
 
-from adaptive_joint_ctrl import node_diagnostics, scheduling
-from adaptive_joint_ctrl.bringup import LOCKSTEP_PRIORITY_REFUSAL, BringUp, executable
-from adaptive_joint_ctrl.bringup import main as bringup_main
+from adaptive_joint_ctrl.bringup.run import LOCKSTEP_PRIORITY_REFUSAL, BringUp, executable
+from adaptive_joint_ctrl.bringup.run import main as bringup_main
 from adaptive_joint_ctrl.core.scenario import load_scenario
-from adaptive_joint_ctrl.joint_controller import JointControllerNode
+from adaptive_joint_ctrl.nodes.joint_controller import JointControllerNode
+from adaptive_joint_ctrl.runtime import diagnostics as node_diagnostics
+from adaptive_joint_ctrl.runtime import scheduling
 from adaptive_joint_ctrl.testing import reaped
 
 BIN = Path(sys.executable).parent

@@ -1,7 +1,7 @@
 """``bag_analyze BAG --out DIR``: the offline runner's outputs, from a recorded run.
 
 Writes ``timeseries.csv``, ``metrics.json`` and ``figure.png`` (through
-``adaptive_joint_ctrl.tools.run_output.write_run_outputs``, as the offline runner does)
+``adaptive_joint_ctrl.output.run_files.write_run_outputs``, as the offline runner does)
 and ``gains.png``, the adaptive gains over time from ``/<joint>/controller_state``. No
 ROS install is needed (rosbags). A bag that is missing topics, truncated or corrupt gives
 one line on stderr and exit status 2, never a traceback.
@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from adaptive_joint_ctrl.bag_io import BagError, read_run
+from adaptive_joint_ctrl.bags.bag_io import BagError, read_run
 from adaptive_joint_ctrl.core.simulation import SimulationResult
 
 GAINS_FILE = "gains.png"
@@ -31,8 +31,8 @@ def analyze(bag: Path, out_dir: Path, scenario: str | None = None,
     BagError
         The bag cannot be read as a run.
     """
-    from adaptive_joint_ctrl.tools.plotting import plot_gains  # noqa: PLC0415 (matplotlib)
-    from adaptive_joint_ctrl.tools.run_output import write_run_outputs  # noqa: PLC0415
+    from adaptive_joint_ctrl.output.plotting import plot_gains  # noqa: PLC0415 (matplotlib)
+    from adaptive_joint_ctrl.output.run_files import write_run_outputs  # noqa: PLC0415
 
     result = read_run(bag, scenario)
     paths = write_run_outputs(result, out_dir, settle_tolerance_rad)

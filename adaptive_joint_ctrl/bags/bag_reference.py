@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from adaptive_joint_ctrl.bag_io import (
+from adaptive_joint_ctrl.bags.bag_io import (
     JOINT_STATE_TYPE,
     TRAJECTORY_TYPE,
     BagError,

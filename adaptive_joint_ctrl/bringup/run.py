@@ -33,28 +33,33 @@ from rclpy.serialization import deserialize_message
 from rclpy.task import Future
 from std_srvs.srv import Trigger
 
-from adaptive_joint_ctrl import conversions, scheduling
-from adaptive_joint_ctrl.bag_io import SCENARIO_KEY, step_times_s
-from adaptive_joint_ctrl.bag_record import MATCHED_LINE
-from adaptive_joint_ctrl.bag_record import NODE_NAME as RECORDER_NODE
-from adaptive_joint_ctrl.conversions import BadInput, DiagnosticArray, JointState, JointTrajectory
-from adaptive_joint_ctrl.core.law import LAW_STEP_IMPLEMENTATIONS
+from adaptive_joint_ctrl.bags.bag_io import SCENARIO_KEY, step_times_s
 from adaptive_joint_ctrl.core.scenario import Scenario, load_scenario
 from adaptive_joint_ctrl.core.simulation import SimulationResult
-from adaptive_joint_ctrl.node_diagnostics import release_context
-from adaptive_joint_ctrl.qos import (
+from adaptive_joint_ctrl.interface import conversions
+from adaptive_joint_ctrl.interface.conversions import (
+    BadInput,
+    DiagnosticArray,
+    JointState,
+    JointTrajectory,
+)
+from adaptive_joint_ctrl.interface.parameters import (
+    PLANT_NODE,
+    REFERENCE_NODE,
+    controller_node_name,
+)
+from adaptive_joint_ctrl.interface.params_files import write_params_file
+from adaptive_joint_ctrl.interface.topics import (
     MAX_RECORD_DEPTH,
     TELEMETRY_DEPTH,
     default_qos,
     reference_qos,
     telemetry_qos,
 )
-from adaptive_joint_ctrl.ros_params import (
-    PLANT_NODE,
-    REFERENCE_NODE,
-    controller_node_name,
-    write_params_file,
-)
+from adaptive_joint_ctrl.nodes.bag_record import MATCHED_LINE
+from adaptive_joint_ctrl.nodes.bag_record import NODE_NAME as RECORDER_NODE
+from adaptive_joint_ctrl.runtime import scheduling
+from adaptive_joint_ctrl.runtime.diagnostics import release_context
 
 GAIN_FIELDS = ("r", "k_i", "k_p", "k_d", "k_f")
 # The plant's wait, at the end of a run, for its readers to acknowledge every
@@ -467,13 +472,13 @@ def node_command(exe: str, node_name: str, params_file: Path,
 
 
 def system_commands(scenario: Scenario, params_file: Path, timing_mode: str,
-                    extra_subscribers: int, realtime_priority: int = 0,
-                    law_step: str = "auto") -> list[tuple[str, list[str]]]:
+                    extra_subscribers: int, realtime_priority: int = 0
+                    ) -> list[tuple[str, list[str]]]:
     """``(name, command)`` of the reference generator, controllers and plant.
 
     ``realtime_priority`` (``SCHED_FIFO``, 0 for none) goes to the processes of the loop,
     the controllers and the plant; the reference generator only latches its horizons.
-    ``law_step`` is the controllers' ``law_step`` parameter. A realtime run's record
+    A realtime run's record
     writers keep the whole run (``record_depth``): see ``realtime_record_depth``.
     """
     missing = [n for n in ("reference_generator", "joint_controller", "plant_sim")
@@ -490,7 +495,7 @@ def system_commands(scenario: Scenario, params_file: Path, timing_mode: str,
         name = controller_node_name(joint)
         commands.append((name, node_command(
             executable("joint_controller"), name, params_file,
-            ["-p", f"extra_subscribers:={extra_subscribers}", "-p", f"law_step:={law_step}",
+            ["-p", f"extra_subscribers:={extra_subscribers}",
              *loop_params])))
     commands.append((PLANT_NODE, node_command(
         executable("plant_sim"), PLANT_NODE, params_file,
@@ -535,13 +540,12 @@ class BringUp:
     """One distributed run; ``run`` returns the result or raises ``RuntimeError``.
 
     ``realtime_priority`` (realtime mode only, else ``ValueError``) is the plant's and the
-    controllers' ``SCHED_FIFO`` priority; ``law_step`` the controllers' ``law_step``
-    (``python`` runs an edited ``core/law.py`` in the nodes).
+    controllers' ``SCHED_FIFO`` priority.
     """
 
     def __init__(self, scenario: Scenario, out_dir: Path, timing_mode: str = "lockstep",
                  record_bag: bool = True, storage: str = "mcap", timeout_s: float = 300.0,
-                 log=print, realtime_priority: int = 0, law_step: str = "auto") -> None:
+                 log=print, realtime_priority: int = 0) -> None:
         self.scenario = scenario
         self.out_dir = Path(out_dir)
         self.timing_mode = timing_mode
@@ -554,9 +558,6 @@ class BringUp:
         if not 0 <= realtime_priority <= scheduling.MAX_PRIORITY:
             raise ValueError(f"--realtime-priority must be 0 to {scheduling.MAX_PRIORITY}")
         self.realtime_priority = realtime_priority
-        if law_step not in LAW_STEP_IMPLEMENTATIONS:
-            raise ValueError(f"--law-step must be one of {LAW_STEP_IMPLEMENTATIONS}")
-        self.law_step = law_step
         self.children: list[Child] = []
         self._child_env: dict[str, str] | None = None
         self.exit_codes: dict[str, int | None] = {}
@@ -605,7 +606,7 @@ class BringUp:
             self.log("bag_record is not installed: this run is not recorded")
         extra = 1 + (1 if bag_exe else 0)
         commands = system_commands(self.scenario, params_file, self.timing_mode, extra,
-                                   self.realtime_priority, self.law_step)
+                                   self.realtime_priority)
         # All at once: each new participant was seen ~3 s after the one before, one
         # announcement period of Fast DDS, so starting them one by one cost ~3 s a node.
         for name, command in commands:
@@ -726,9 +727,6 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--realtime-priority", type=int, default=0, metavar="N",
                         help="SCHED_FIFO priority (1-98) of the plant and controller "
                         "processes, for --timing-mode realtime (default 0: none)")
-    parser.add_argument("--law-step", choices=LAW_STEP_IMPLEMENTATIONS, default="auto",
-                        help="the thesis law's step in the controllers: compiled, python "
-                        "(core/law.py as edited), or auto (compiled where it was built)")
     return parser
 
 
@@ -739,8 +737,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     scenario = load_scenario(args.scenario, overrides)
     try:
         bringup = BringUp(scenario, args.out, args.timing_mode, not args.no_bag,
-                          args.storage, args.timeout, realtime_priority=args.realtime_priority,
-                          law_step=args.law_step)
+                          args.storage, args.timeout, realtime_priority=args.realtime_priority)
     except ValueError as refused:
         parser.error(str(refused))
     started = time.monotonic()
@@ -753,7 +750,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("adaptive-joint-run: interrupted; every process stopped", file=sys.stderr)
         return 130
     wall = time.monotonic() - started
-    from adaptive_joint_ctrl.tools.run_output import metrics_dict, write_run_outputs
+    from adaptive_joint_ctrl.output.run_files import metrics_dict, write_run_outputs
     from adaptive_joint_ctrl.tools.sim_cli import metrics_table
     paths = write_run_outputs(result, args.out)
     print(metrics_table([metrics_dict(result)]), end="")

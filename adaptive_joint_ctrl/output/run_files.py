@@ -194,7 +194,7 @@ def write_run_outputs(result: SimulationResult, out_dir: Path,
     dict of str to Path
         ``{"timeseries": ..., "metrics": ..., "figure": ...}``.
     """
-    from adaptive_joint_ctrl.tools.plotting import plot_run  # matplotlib only when needed
+    from adaptive_joint_ctrl.output.plotting import plot_run  # matplotlib only when needed
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

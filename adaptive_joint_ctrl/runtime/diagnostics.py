@@ -20,9 +20,11 @@ from collections.abc import Callable, Mapping, Sequence
 
 from rclpy.node import Node
 
-from adaptive_joint_ctrl import conversions, scheduling
-from adaptive_joint_ctrl.qos import default_qos
-from adaptive_joint_ctrl.ros_params import RosParam, declare
+from adaptive_joint_ctrl.interface import conversions
+from adaptive_joint_ctrl.interface.parameters import RosParam
+from adaptive_joint_ctrl.interface.topics import default_qos
+from adaptive_joint_ctrl.runtime import scheduling
+from adaptive_joint_ctrl.runtime.params import declare
 
 DIAGNOSTICS_TOPIC = "/diagnostics"
 TEAR_DOWN_LIMIT_S = 5.0

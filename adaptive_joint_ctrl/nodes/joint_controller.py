@@ -18,23 +18,17 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
-from adaptive_joint_ctrl import conversions
-from adaptive_joint_ctrl.conversions import BadInput, JointState, JointTrajectory
-from adaptive_joint_ctrl.core.controllers import (
-    build_joint_law,
-    inertia_estimate_from_params,
-    law_types,
-)
+from adaptive_joint_ctrl.core.controllers import build_joint_law, law_types
 from adaptive_joint_ctrl.core.law import (
-    LAW_STEP_IMPLEMENTATIONS,
-    CompiledAdaptiveJointLaw,
     InertiaEstimate,
     JointLaw,
     JointSample,
-    compiled_law_available,
+    inertia_estimate_from_params,
 )
-from adaptive_joint_ctrl.node_diagnostics import LogHistogram, NodeDiagnostics, spin_node
-from adaptive_joint_ctrl.qos import (
+from adaptive_joint_ctrl.interface import conversions
+from adaptive_joint_ctrl.interface.conversions import BadInput, JointState, JointTrajectory
+from adaptive_joint_ctrl.interface.parameters import RosParam, law_params, refusal
+from adaptive_joint_ctrl.interface.topics import (
     MAX_RECORD_DEPTH,
     TELEMETRY_DEPTH,
     control_input_qos,
@@ -42,7 +36,8 @@ from adaptive_joint_ctrl.qos import (
     reference_qos,
     telemetry_qos,
 )
-from adaptive_joint_ctrl.ros_params import RosParam, declare, law_params, refusal
+from adaptive_joint_ctrl.runtime.diagnostics import LogHistogram, NodeDiagnostics, spin_node
+from adaptive_joint_ctrl.runtime.params import declare
 
 MISSING_REFERENCE = "missing_reference"
 BAD_KEYS = (conversions.NON_FINITE, conversions.WRONG_JOINT, conversions.BAD_ARRAYS,
@@ -58,10 +53,6 @@ def node_params() -> tuple[RosParam, ...]:
         RosParam("controller_type", "thesis_adaptive", "law type, a key of law_types()",
                  choices=tuple(sorted(law_types())), read_only=True),
         RosParam("control_period", 0.001, "dt the law integrates over, s", 1e-6, 10.0),
-        RosParam("law_step", "auto", "thesis_adaptive's step: compiled "
-                 "(core/_adaptive_law.c), python (core/law.py, what the offline runner "
-                 "uses), or auto (compiled where it was built); the same results",
-                 choices=LAW_STEP_IMPLEMENTATIONS, read_only=True),
         RosParam("extra_subscribers", 0, "readers (recorder, collector) of "
                  "/<joint>/controller_state, and of /<joint>/effort besides the plant, that "
                  "must have matched before the first answer", 0, 100, read_only=True),
@@ -82,7 +73,6 @@ class JointControllerNode(Node):
             raise ValueError("parameter 'joint' is required (the joint this node controls)")
         self.controller_type = own["controller_type"]
         self._dt = own["control_period"]
-        self._law_step = own["law_step"]
         self._extra_subscribers = own["extra_subscribers"]
         self._law_params = {p.name: p for p in law_params(self.controller_type)}
         self._law_params["inertia_estimate.coupled_joint"] = RosParam(
@@ -108,7 +98,6 @@ class JointControllerNode(Node):
                                                             "references", "resets",
                                                             "repeated_answers"),
                                            refresh=self._report_timing)
-        self.diagnostics.set_value("law_step", self.law_step)
         self._effort_pub = None
         self._effort_buffer = conversions.EffortBuffer(self.joint)
         self._state_buffer = conversions.ControllerStateBuffer()
@@ -123,21 +112,13 @@ class JointControllerNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.get_logger().info(
             f"controlling joint {self.joint!r} with {self.controller_type} "
-            f"({self.law_step} step), dt = {self._dt} s; {self._coupling_text()}")
-
-    @property
-    def law_step(self) -> str:
-        """The law's step in use: ``compiled`` or ``python``."""
-        return "compiled" if isinstance(self._law, CompiledAdaptiveJointLaw) else "python"
+            f"dt = {self._dt} s; {self._coupling_text()}")
 
     # --- configuration -------------------------------------------------------------
 
     def _build_law(self, values: dict[str, Any]) -> JointLaw:
         law_values = {k: v for k, v in values.items() if not k.startswith("inertia_estimate.")}
-        if self._law_step == "compiled" and not compiled_law_available():
-            raise ValueError("law_step is 'compiled' but adaptive_joint_ctrl.core._adaptive_law "
-                             "was not built (no C compiler at install time?)")
-        return build_joint_law(self.controller_type, law_values, self._law_step)
+        return build_joint_law(self.controller_type, law_values)
 
     @staticmethod
     def _build_estimate(values: dict[str, Any]) -> InertiaEstimate | None:

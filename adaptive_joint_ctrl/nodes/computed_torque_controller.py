@@ -27,12 +27,11 @@ import yaml
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
-from adaptive_joint_ctrl import conversions
-from adaptive_joint_ctrl.conversions import BadInput, JointState, JointTrajectory
 from adaptive_joint_ctrl.core.computed_torque import ComputedTorqueController, JointGains
-from adaptive_joint_ctrl.core.scenario import disturbance_from_dict
-from adaptive_joint_ctrl.node_diagnostics import NodeDiagnostics, spin_node
-from adaptive_joint_ctrl.qos import (
+from adaptive_joint_ctrl.interface import conversions
+from adaptive_joint_ctrl.interface.conversions import BadInput, JointState, JointTrajectory
+from adaptive_joint_ctrl.interface.parameters import RosParam
+from adaptive_joint_ctrl.interface.topics import (
     MAX_RECORD_DEPTH,
     TELEMETRY_DEPTH,
     control_input_qos,
@@ -40,8 +39,9 @@ from adaptive_joint_ctrl.qos import (
     reference_qos,
     telemetry_qos,
 )
-from adaptive_joint_ctrl.ros_params import RosParam, declare
-from plant_sim.disturbances import DisturbanceSchedule
+from adaptive_joint_ctrl.runtime.diagnostics import NodeDiagnostics, spin_node
+from adaptive_joint_ctrl.runtime.params import declare
+from plant_sim.disturbances import DisturbanceSchedule, disturbance_from_dict
 from plant_sim.model import PlantConditions, Puma560Params, Puma560TwoLink
 
 MISSING_REFERENCE = "missing_reference"

@@ -43,7 +43,7 @@ from rclpy.qos import (
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
-from adaptive_joint_ctrl.bag_io import (
+from adaptive_joint_ctrl.bags.bag_io import (
     STORAGE_CHOICES,
     BagError,
     check_output_path,

@@ -41,8 +41,8 @@ from rclpy.task import Future
 from rosbags.interfaces import QosDurability, QosReliability
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from adaptive_joint_ctrl.bag_io import CLOCK_TYPE, BagError, open_bag
-from adaptive_joint_ctrl.bag_record import message_class
+from adaptive_joint_ctrl.bags.bag_io import CLOCK_TYPE, BagError, open_bag
+from adaptive_joint_ctrl.nodes.bag_record import message_class
 
 TICK_S = 0.001
 # In --fast mode: messages per timer tick, so that other nodes in the same executor get

@@ -9,7 +9,7 @@ the exact point of every state stamp. Changing a parameter republishes the horiz
 
 Sources (``source`` parameter): ``cycloid`` (eq. 4.3, ``cycloid.*`` parameters) and
 ``bag`` (issue 4: ``bag.path`` and ``bag.topic``, loaded by
-``adaptive_joint_ctrl.bag_reference.load_bag_reference``).
+``adaptive_joint_ctrl.bags.bag_reference.load_bag_reference``).
 """
 
 from __future__ import annotations
@@ -21,12 +21,13 @@ from typing import Any, Protocol
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 
-from adaptive_joint_ctrl import conversions
-from adaptive_joint_ctrl.conversions import JointTrajectory
 from adaptive_joint_ctrl.core.reference import CycloidReference, ReferenceSample
-from adaptive_joint_ctrl.node_diagnostics import NodeDiagnostics, spin_node
-from adaptive_joint_ctrl.qos import reference_qos
-from adaptive_joint_ctrl.ros_params import RosParam, declare, refusal
+from adaptive_joint_ctrl.interface import conversions
+from adaptive_joint_ctrl.interface.conversions import JointTrajectory
+from adaptive_joint_ctrl.interface.parameters import RosParam, refusal
+from adaptive_joint_ctrl.interface.topics import reference_qos
+from adaptive_joint_ctrl.runtime.diagnostics import NodeDiagnostics, spin_node
+from adaptive_joint_ctrl.runtime.params import declare
 from plant_sim.model import Puma560TwoLink
 
 SOURCES = ("cycloid", "bag")
@@ -111,9 +112,9 @@ class ReferenceGeneratorNode(Node):
     def _bag_sources(self, values: dict[str, Any]) -> dict[str, ReferenceSource]:
         # Issue 4 plugs the bag source in here.
         try:
-            from adaptive_joint_ctrl.bag_reference import load_bag_reference
+            from adaptive_joint_ctrl.bags.bag_reference import load_bag_reference
         except ImportError as error:
-            raise ValueError("source 'bag' needs adaptive_joint_ctrl.bag_reference, which "
+            raise ValueError("source 'bag' needs adaptive_joint_ctrl.bags.bag_reference, which "
                              "is not installed") from error
         if not values["bag.path"]:
             raise ValueError("source 'bag' needs the bag.path parameter")
