@@ -19,7 +19,7 @@ CONSOLE_SCRIPTS = [
     "plant_sim = plant_sim.plant_sim_node:main",
     "reference_generator = adaptive_joint_ctrl.nodes.reference_generator:main",
     "computed_torque_controller = adaptive_joint_ctrl.nodes.computed_torque_controller:main",
-    "adaptive-joint-run = adaptive_joint_ctrl.bringup.run:main",
+    "adaptive-joint-run = adaptive_joint_ctrl.bringup.cli:main",
 ]
 
 # The plant's held RK4 period in C, bit-identical to the Python one (plant_sim/model.py).

@@ -30,7 +30,7 @@ from adaptive_joint_ctrl.interface.parameters import (
     controller_node_name,
 )
 from adaptive_joint_ctrl.interface.params_files import scenario_params
-from adaptive_joint_ctrl.runtime.diagnostics import release_context, release_nodes
+from adaptive_joint_ctrl.runtime.node_process import release_context, release_nodes
 
 # Domain ids 1..200, started at an offset spread by process id, so that concurrent pytest
 # runs on one machine rarely meet (id 0, the default, is left to interactive use).

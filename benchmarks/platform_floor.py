@@ -62,7 +62,7 @@ def empty_timer_cpu_us(period_s: float = 0.001) -> tuple[float, float]:
     import rclpy.experimental
     from rclpy.clock import Clock, ClockType
 
-    from adaptive_joint_ctrl.runtime.diagnostics import release_context
+    from adaptive_joint_ctrl.runtime.node_process import release_context
 
     context = rclpy.Context()
     rclpy.init(context=context)
@@ -127,7 +127,7 @@ def smallest_loop(n_echoes: int, period_s: float | None) -> dict[str, float]:
     from sensor_msgs.msg import JointState
 
     from adaptive_joint_ctrl.interface.topics import control_input_qos, control_loop_qos
-    from adaptive_joint_ctrl.runtime.diagnostics import release_context
+    from adaptive_joint_ctrl.runtime.node_process import release_context
 
     names = [f"echo{i}" for i in range(n_echoes)]
     echoes = [subprocess.Popen([sys.executable, __file__, "echo", n]) for n in names]

@@ -23,8 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from adaptive_joint_ctrl.bringup.run import (
-    BringUp,
+from adaptive_joint_ctrl.bringup.run import BringUp
+from adaptive_joint_ctrl.bringup.supervision import (
     Child,
     realtime_record_depth,
     start_child,

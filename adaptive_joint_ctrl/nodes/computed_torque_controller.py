@@ -39,7 +39,8 @@ from adaptive_joint_ctrl.interface.topics import (
     reference_qos,
     telemetry_qos,
 )
-from adaptive_joint_ctrl.runtime.diagnostics import NodeDiagnostics, spin_node
+from adaptive_joint_ctrl.runtime.diagnostics import NodeDiagnostics
+from adaptive_joint_ctrl.runtime.node_process import spin_node
 from adaptive_joint_ctrl.runtime.params import declare
 from plant_sim.disturbances import DisturbanceSchedule, disturbance_from_dict
 from plant_sim.model import PlantConditions, Puma560Params, Puma560TwoLink

@@ -36,7 +36,8 @@ from adaptive_joint_ctrl.interface.topics import (
     reference_qos,
     telemetry_qos,
 )
-from adaptive_joint_ctrl.runtime.diagnostics import LogHistogram, NodeDiagnostics, spin_node
+from adaptive_joint_ctrl.runtime.diagnostics import LogHistogram, NodeDiagnostics
+from adaptive_joint_ctrl.runtime.node_process import spin_node
 from adaptive_joint_ctrl.runtime.params import declare
 
 MISSING_REFERENCE = "missing_reference"

@@ -26,7 +26,8 @@ from adaptive_joint_ctrl.interface import conversions
 from adaptive_joint_ctrl.interface.conversions import JointTrajectory
 from adaptive_joint_ctrl.interface.parameters import RosParam, refusal
 from adaptive_joint_ctrl.interface.topics import reference_qos
-from adaptive_joint_ctrl.runtime.diagnostics import NodeDiagnostics, spin_node
+from adaptive_joint_ctrl.runtime.diagnostics import NodeDiagnostics
+from adaptive_joint_ctrl.runtime.node_process import spin_node
 from adaptive_joint_ctrl.runtime.params import declare
 from plant_sim.model import Puma560TwoLink
 

@@ -38,6 +38,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -223,3 +224,25 @@ def read_run_outputs(out_dir: Path) -> tuple[SimulationResult, dict[str, Any]]:
     result = read_timeseries_csv(out_dir / TIMESERIES_FILE, metrics.get("scenario", ""),
                                  events, metrics.get("diverged_at_s"))
     return result, metrics
+
+
+def format_value(value: float | None, scale: float = 1.0, digits: int = 4) -> str:
+    if value is None or not math.isfinite(value):
+        return "-"
+    return f"{value * scale:.{digits}g}"
+
+
+def metrics_table(rows: Sequence[dict[str, Any]]) -> str:
+    """A Markdown table of ``metrics.json`` contents, one line per scenario and joint."""
+    lines = ["| scenario | joint | max abs e [mrad] | rms e [mrad] | final abs e [rad] | "
+             "max abs effort [N m] | effort TV [N m] | settling [s] | diverged at [s] |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for metrics in rows:
+        for joint, m in metrics["joints"].items():
+            cells = (format_value(m["max_abs_error_rad"], 1e3),
+                     format_value(m["rms_error_rad"], 1e3),
+                     format_value(m["final_abs_error_rad"], 1.0, 3),
+                     format_value(m["max_abs_effort"]), format_value(m["effort_total_variation"]),
+                     format_value(m["settling_time_s"]), format_value(metrics["diverged_at_s"]))
+            lines.append(f"| {metrics['scenario']} | {joint} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"

@@ -38,7 +38,12 @@ from adaptive_joint_ctrl.core.scenario import (
     scenario_from_dict,
 )
 from adaptive_joint_ctrl.core.simulation import SimulationResult, simulate
-from adaptive_joint_ctrl.output.run_files import metrics_dict, write_run_outputs
+from adaptive_joint_ctrl.output.run_files import (
+    format_value,
+    metrics_dict,
+    metrics_table,
+    write_run_outputs,
+)
 
 # Top-level keys of a scenario file: an override elsewhere is a typo, refused.
 SCENARIO_KEYS = ("name", "description", "thesis_figure", "expect_divergence", "plant",
@@ -127,27 +132,6 @@ def progress_printer(label: str, stream: TextIO) -> Callable[[int, int], None]:
     return report
 
 
-def _fmt(value: float | None, scale: float = 1.0, digits: int = 4) -> str:
-    if value is None or not math.isfinite(value):
-        return "-"
-    return f"{value * scale:.{digits}g}"
-
-
-def metrics_table(rows: Sequence[dict[str, Any]]) -> str:
-    """A Markdown table of ``metrics.json`` contents, one line per scenario and joint."""
-    lines = ["| scenario | joint | max abs e [mrad] | rms e [mrad] | final abs e [rad] | "
-             "max abs effort [N m] | effort TV [N m] | settling [s] | diverged at [s] |",
-             "|---|---|---|---|---|---|---|---|---|"]
-    for metrics in rows:
-        for joint, m in metrics["joints"].items():
-            lines.append(
-                f"| {metrics['scenario']} | {joint} | {_fmt(m['max_abs_error_rad'], 1e3)} | "
-                f"{_fmt(m['rms_error_rad'], 1e3)} | {_fmt(m['final_abs_error_rad'], 1.0, 3)} | "
-                f"{_fmt(m['max_abs_effort'])} | {_fmt(m['effort_total_variation'])} | "
-                f"{_fmt(m['settling_time_s'])} | {_fmt(metrics['diverged_at_s'])} |")
-    return "\n".join(lines) + "\n"
-
-
 def run_one(scenario: Scenario, out_dir: Path, show_progress: bool,
             settle_tolerance_rad: float | None) -> tuple[SimulationResult, dict[str, Any]]:
     """Simulate ``scenario`` and write its three files into ``out_dir``."""
@@ -165,7 +149,7 @@ def summary_line(scenario: Scenario, metrics: dict[str, Any], overridden: bool =
     With ``overridden`` the file's ``expect_divergence`` may not apply, and a stable run is
     only noted, not flagged.
     """
-    errors = ", ".join(f"{joint} max|e| {_fmt(m['max_abs_error_rad'], 1e3)} mrad"
+    errors = ", ".join(f"{joint} max|e| {format_value(m['max_abs_error_rad'], 1e3)} mrad"
                        for joint, m in metrics["joints"].items())
     diverged = metrics["diverged_at_s"]
     if diverged is None:

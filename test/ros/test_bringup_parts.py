@@ -11,18 +11,15 @@ import rclpy.experimental
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
-from adaptive_joint_ctrl.bringup.run import (
-    RunCollector,
-    RunRecord,
-    call_trigger,
-    system_commands,
-)
+from adaptive_joint_ctrl.bringup.collector import RunCollector, RunRecord
+from adaptive_joint_ctrl.bringup.run import call_trigger
+from adaptive_joint_ctrl.bringup.supervision import system_commands
 from adaptive_joint_ctrl.core.scenario import load_scenario
 from adaptive_joint_ctrl.interface import conversions
 from adaptive_joint_ctrl.interface.conversions import JointState
 from adaptive_joint_ctrl.interface.parameters import PLANT_NODE, controller_node_name
 from adaptive_joint_ctrl.interface.topics import telemetry_qos
-from adaptive_joint_ctrl.runtime.diagnostics import release_context
+from adaptive_joint_ctrl.runtime.node_process import release_context
 from adaptive_joint_ctrl.testing import new_context, spin_until
 
 PERIOD_NS = 1_000_000
@@ -225,7 +222,7 @@ def test_the_children_get_a_writer_profile_unless_the_user_chose_one(tmp_path, m
     bring-up's processes; a user's own profile file, or another RMW, is left alone."""
     import xml.etree.ElementTree as ET
 
-    from adaptive_joint_ctrl.bringup.run import child_environment
+    from adaptive_joint_ctrl.bringup.fastdds import child_environment
 
     monkeypatch.delenv("FASTRTPS_DEFAULT_PROFILES_FILE", raising=False)
     monkeypatch.delenv("RMW_IMPLEMENTATION", raising=False)
@@ -249,7 +246,7 @@ def test_the_children_get_a_writer_profile_unless_the_user_chose_one(tmp_path, m
 
 
 def test_the_collector_gets_the_profile_only_while_its_participant_is_made(monkeypatch):
-    from adaptive_joint_ctrl.bringup.run import profile_for_first_participant
+    from adaptive_joint_ctrl.bringup.fastdds import profile_for_first_participant
 
     key = "FASTRTPS_DEFAULT_PROFILES_FILE"
     monkeypatch.delenv(key, raising=False)

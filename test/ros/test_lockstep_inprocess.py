@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from adaptive_joint_ctrl.bringup.run import RunCollector, result_from_record
+from adaptive_joint_ctrl.bringup.collector import RunCollector, result_from_record
 from adaptive_joint_ctrl.core.scenario import load_scenario
 from adaptive_joint_ctrl.core.simulation import simulate
 from adaptive_joint_ctrl.interface.parameters import PLANT_NODE

@@ -12,10 +12,11 @@ from pathlib import Path
 import pytest
 from numpy.testing import assert_allclose
 
-from adaptive_joint_ctrl.bringup.run import BringUp, executable
+from adaptive_joint_ctrl.bringup.run import BringUp
+from adaptive_joint_ctrl.bringup.supervision import executable
 from adaptive_joint_ctrl.core.scenario import load_scenario
 from adaptive_joint_ctrl.core.simulation import simulate
-from adaptive_joint_ctrl.runtime.diagnostics import TEAR_DOWN_ABANDONED, TEAR_DOWN_LIMIT_S
+from adaptive_joint_ctrl.runtime.node_process import TEAR_DOWN_ABANDONED, TEAR_DOWN_LIMIT_S
 from adaptive_joint_ctrl.testing import reaped
 
 BIN = Path(sys.executable).parent
@@ -85,7 +86,7 @@ def test_clean_shutdown_on_signal(exe, sig, domain_id):
 HANGING_NODE = """
 import threading
 from rclpy.node import Node
-from adaptive_joint_ctrl.runtime.diagnostics import spin_node
+from adaptive_joint_ctrl.runtime.node_process import spin_node
 
 class HangsInDestroy(Node):
     def __init__(self):

@@ -79,7 +79,7 @@ def _reference(scenario):
 def test_record_writers_keep_what_record_depth_asks(context):
     """A realtime bring-up sizes the record writers to the run (bringup.realtime_record_depth);
     the loop's writers keep their short history."""
-    from adaptive_joint_ctrl.bringup.run import realtime_record_depth
+    from adaptive_joint_ctrl.bringup.supervision import realtime_record_depth
     from adaptive_joint_ctrl.interface.topics import (
         CONTROL_LOOP_DEPTH,
         MAX_RECORD_DEPTH,

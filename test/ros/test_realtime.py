@@ -6,7 +6,7 @@ import numpy as np
 from numpy.testing import assert_allclose
 from rclpy.node import Node
 
-from adaptive_joint_ctrl.bringup.run import RunCollector, result_from_record
+from adaptive_joint_ctrl.bringup.collector import RunCollector, result_from_record
 from adaptive_joint_ctrl.core.scenario import load_scenario
 from adaptive_joint_ctrl.core.simulation import simulate
 from adaptive_joint_ctrl.interface import conversions
@@ -140,7 +140,7 @@ def test_start_up_objects_are_frozen_out_of_the_collector():
     """spin_node freezes what the start-up built, so no later collection scans it."""
     import gc
 
-    from adaptive_joint_ctrl.runtime.diagnostics import freeze_start_up_objects
+    from adaptive_joint_ctrl.runtime.node_process import freeze_start_up_objects
 
     built_at_start_up = [[] for _ in range(100)]
     try:

@@ -17,12 +17,12 @@ from pathlib import Path
 import pytest
 from rclpy.parameter import Parameter
 
-from adaptive_joint_ctrl.bringup.run import LOCKSTEP_PRIORITY_REFUSAL, BringUp, executable
-from adaptive_joint_ctrl.bringup.run import main as bringup_main
+from adaptive_joint_ctrl.bringup.cli import main as bringup_main
+from adaptive_joint_ctrl.bringup.run import LOCKSTEP_PRIORITY_REFUSAL, BringUp
+from adaptive_joint_ctrl.bringup.supervision import executable
 from adaptive_joint_ctrl.core.scenario import load_scenario
 from adaptive_joint_ctrl.nodes.joint_controller import JointControllerNode
-from adaptive_joint_ctrl.runtime import diagnostics as node_diagnostics
-from adaptive_joint_ctrl.runtime import scheduling
+from adaptive_joint_ctrl.runtime import node_process, scheduling
 from adaptive_joint_ctrl.testing import reaped
 
 BIN = Path(sys.executable).parent
@@ -43,7 +43,7 @@ def test_the_parameter_reaches_the_policy_call(priority, calls, context, monkeyp
     monkeypatch.setattr(scheduling, "set_fifo_priority", lambda p: made.append(p) or 3)
     node = controller(context, priority)
     try:
-        assert node_diagnostics.apply_realtime_priority(node) == (priority or 0)
+        assert node_process.apply_realtime_priority(node) == (priority or 0)
         assert made == calls
         desc = node.describe_parameter("realtime_priority")
         assert desc.read_only
@@ -61,7 +61,7 @@ def test_a_refusal_by_the_kernel_stops_the_start_up(context, monkeypatch):
     node = controller(context, 60)
     try:
         with pytest.raises(ValueError, match="CAP_SYS_NICE"):
-            node_diagnostics.apply_realtime_priority(node)
+            node_process.apply_realtime_priority(node)
     finally:
         node.destroy_node()
 

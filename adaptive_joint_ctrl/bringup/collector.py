@@ -1,0 +1,266 @@
+"""The bring-up's collector: a node that takes every per-step topic of a run into a
+``RunRecord``, and the time series rebuilt from it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from rclpy.node import Node
+from rclpy.serialization import deserialize_message
+from rclpy.task import Future
+from std_srvs.srv import Trigger
+
+from adaptive_joint_ctrl.bags.bag_io import step_times_s
+from adaptive_joint_ctrl.core.scenario import Scenario
+from adaptive_joint_ctrl.core.simulation import SimulationResult
+from adaptive_joint_ctrl.interface import conversions
+from adaptive_joint_ctrl.interface.conversions import (
+    BadInput,
+    DiagnosticArray,
+    JointState,
+    JointTrajectory,
+)
+from adaptive_joint_ctrl.interface.parameters import (
+    PLANT_NODE,
+)
+from adaptive_joint_ctrl.interface.topics import (
+    default_qos,
+    reference_qos,
+    telemetry_qos,
+)
+
+GAIN_FIELDS = ("r", "k_i", "k_p", "k_d", "k_f")
+
+
+@dataclass
+class RunRecord:
+    """Everything one run put on the topics, keyed by stamp (ns)."""
+
+    joint_names: tuple[str, ...]
+    states: dict[int, conversions.ArmStateMsg] = field(default_factory=dict)
+    applied: dict[int, dict[str, float]] = field(default_factory=dict)
+    disturbance: dict[int, dict[str, float]] = field(default_factory=dict)
+    efforts: dict[str, dict[int, float]] = field(default_factory=dict)
+    controller: dict[str, dict[int, dict[str, float]]] = field(default_factory=dict)
+    references: dict[str, conversions.ReferenceHorizon] = field(default_factory=dict)
+    plant_state: str = ""
+    plant_final_step: int = -1
+    plant_diagnostics: dict[str, str] = field(default_factory=dict)
+    node_diagnostics: dict[str, dict[str, str]] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        for joint in self.joint_names:
+            self.efforts.setdefault(joint, {})
+            self.controller.setdefault(joint, {})
+
+    def complete(self, period_ns: int) -> bool:
+        """The plant reported the end and every step's messages are here: the plant's
+        own, and a controller state for every joint and step but those the plant went
+        through without an answer (its ``safe_actions`` in lockstep, ``deadline_misses``
+        in realtime: a state lost while discovery completed is never answered)."""
+        # Counting first: this runs per message while a collector takes its backlog.
+        if self.plant_state and min(len(self.states), len(self.applied),
+                                    len(self.disturbance)) < self.plant_final_step:
+            return False
+        return not self.missing(period_ns)
+
+    def size(self) -> int:
+        """Messages held: it grows while a collector takes what it was sent."""
+        return (len(self.states) + len(self.applied) + len(self.disturbance)
+                + sum(map(len, self.efforts.values())) + sum(map(len, self.controller.values())))
+
+    def missing(self, period_ns: int) -> str:
+        """What ``complete`` still waits for, in words; empty once complete."""
+        if self.plant_state not in ("finished", "diverged"):
+            return "the plant's report of the end of the run"
+        stamps = [k * period_ns for k in range(self.plant_final_step)]
+        gaps = {topic: [s for s in stamps if s not in record] for topic, record in (
+            ("/joint_states", self.states), ("/applied_effort", self.applied),
+            ("/disturbance", self.disturbance))}
+        unanswered = {j: [s for s in stamps if s not in self.controller[j]]
+                      for j in self.joint_names}
+        bridged = sum(int(self.plant_diagnostics.get(key, "0"))
+                      for key in ("safe_actions", "deadline_misses"))
+        if sum(map(len, unanswered.values())) > bridged:
+            gaps.update({f"/{j}/controller_state": v for j, v in unanswered.items()})
+        return "; ".join(f"{len(v)} of {len(stamps)} steps on {topic} (first at "
+                         f"{v[0] / 1e9:.3f} s)" for topic, v in gaps.items() if v)
+
+
+def result_from_record(record: RunRecord, scenario: Scenario) -> SimulationResult:
+    """Rebuild the time series from the messages: one row per step the plant applied.
+
+    The effort, r and gains of a step that the plant bridged with its safe action (no
+    controller answer) are NaN; the applied effort is what the plant applied.
+    """
+    names = record.joint_names
+    stamps = sorted(record.applied)
+    n_rows, n = len(stamps), len(names)
+    columns = {c: np.full((n_rows, n), np.nan) for c in (
+        "theta_r", "theta", "thetadot_r", "thetadot", "effort", "applied_effort",
+        "external_torque", *GAIN_FIELDS)}
+    for row, stamp in enumerate(stamps):
+        state = record.states[stamp]
+        for j, joint in enumerate(names):
+            ref = record.references[joint].lookup(stamp) if joint in record.references else None
+            if ref is not None:
+                columns["theta_r"][row, j] = ref.position
+                columns["thetadot_r"][row, j] = ref.velocity
+            columns["theta"][row, j] = state.positions[j]
+            columns["thetadot"][row, j] = state.velocities[j]
+            columns["effort"][row, j] = record.efforts[joint].get(stamp, np.nan)
+            columns["applied_effort"][row, j] = record.applied[stamp][joint]
+            columns["external_torque"][row, j] = record.disturbance[stamp][joint]
+            values = record.controller[joint].get(stamp, {})
+            for name in GAIN_FIELDS:
+                columns[name][row, j] = values.get(name, np.nan)
+    period_s = scenario.timing.control_period_s
+    diverged = record.plant_final_step * period_s if record.plant_state == "diverged" else None
+    return SimulationResult(
+        scenario=scenario.name, joint_names=names,
+        t=step_times_s(stamps),
+        event_times=scenario.schedule().event_times(), diverged_at_s=diverged, **columns)
+
+
+class RunCollector(Node):
+    """Subscribes to every topic of a run and fills a ``RunRecord``.
+
+    ``done`` completes when the plant has reported the end of the run and every step's
+    messages have arrived.
+
+    ``n_steps`` (the run's steps, if known) sizes the per-step subscriptions' history: a
+    collector that falls behind then loses nothing, however far. It keeps every sample
+    in its record anyway. That matters in realtime under ``SCHED_FIFO``, where the loop's
+    processes always run first: there the collector fell more than the telemetry depth
+    (1 s) behind and lost hundreds of steps of every topic in 4 runs of 5.
+
+    The per-step topics (``/joint_states``, ``/applied_effort``, ``/disturbance``,
+    ``/<joint>/effort``, ``/<joint>/controller_state``: seven messages a step with two
+    joints) are taken serialized while the run goes on, and decoded once the plant has
+    reported its end: turning one into a Python message and parsing it cost ~40 us of
+    CPU, which the loop's processes need on a 2-core machine (docs/performance.md).
+    """
+
+    def __init__(self, joint_names: Sequence[str], period_ns: int,
+                 plant_node: str = PLANT_NODE, n_steps: int = 0, **kwargs: Any) -> None:
+        super().__init__("run_collector", **kwargs)
+        self.record = RunRecord(tuple(joint_names))
+        self.period_ns = period_ns
+        self.done = Future()
+        self._plant_name = plant_node
+        self.bad_messages = 0
+        # Nodes whose /diagnostics came after the plant's end: their counters cover the run.
+        self.reported_since_end: set[str] = set()
+        # (handler, serialized JointState) in arrival order, until decoded.
+        self.undecoded: list[tuple[Callable[[JointState], None], bytes]] = []
+        qos = telemetry_qos()
+        qos.depth = max(qos.depth, n_steps + 1)
+        self.subs = [
+            self._per_step("/joint_states", self._on_states, qos),
+            self._per_step("/applied_effort",
+                           lambda m: self._on_efforts(m, self.record.applied), qos),
+            self._per_step("/disturbance",
+                           lambda m: self._on_efforts(m, self.record.disturbance), qos),
+            self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics,
+                                     default_qos()),
+        ]
+        for joint in joint_names:
+            self.subs += [
+                self._per_step(f"/{joint}/effort", lambda m, j=joint: self._on_effort(j, m),
+                               qos),
+                self._per_step(f"/{joint}/controller_state",
+                               lambda m, j=joint: self._on_controller(j, m), qos),
+                self.create_subscription(JointTrajectory, f"/{joint}/reference",
+                                         lambda m, j=joint: self._on_reference(j, m),
+                                         reference_qos()),
+            ]
+        self.start_client = self.create_client(Trigger, f"/{plant_node}/start")
+
+    def _per_step(self, topic: str, handler: Callable[[JointState], None], qos: Any) -> Any:
+        return self.create_subscription(JointState, topic,
+                                        lambda data: self._take(handler, data), qos, raw=True)
+
+    def unmatched(self) -> list[str]:
+        """Topics of the run (all but ``/diagnostics``) without a matched publisher."""
+        return [sub.topic_name for sub in self.subs
+                if sub.topic_name != "/diagnostics" and sub.get_publisher_count() == 0]
+
+    def all_matched(self) -> bool:
+        return not self.unmatched()
+
+    def _take(self, handler: Callable[[JointState], None], data: bytes) -> None:
+        self.undecoded.append((handler, data))
+        if self.record.plant_state:
+            self._check_done()
+
+    def decode(self) -> None:
+        """Decode and record the serialized messages taken so far."""
+        taken, self.undecoded = self.undecoded, []
+        for handler, data in taken:
+            try:
+                message = deserialize_message(data, JointState)
+            except Exception:  # noqa: BLE001 - whatever rclpy raises on bad bytes
+                self.bad_messages += 1
+                continue
+            handler(message)
+
+    def _check_done(self) -> None:
+        if self.done.done() or not self.record.plant_state:
+            return
+        self.decode()
+        if self.record.complete(self.period_ns):
+            self.done.set_result(True)
+
+    def _on_states(self, msg: JointState) -> None:
+        try:
+            state = conversions.parse_joint_states(msg, self.record.joint_names)
+        except BadInput:
+            self.bad_messages += 1
+            return
+        self.record.states[state.stamp_ns] = state
+
+    def _on_efforts(self, msg: JointState, target: dict) -> None:
+        try:
+            stamp, values = conversions.parse_joint_efforts(msg, self.record.joint_names)
+        except BadInput:
+            self.bad_messages += 1
+            return
+        target[stamp] = values
+
+    def _on_effort(self, joint: str, msg: JointState) -> None:
+        try:
+            stamp, value = conversions.parse_effort(msg, joint)
+        except BadInput:
+            self.bad_messages += 1
+            return
+        self.record.efforts[joint][stamp] = value
+
+    def _on_controller(self, joint: str, msg: JointState) -> None:
+        try:
+            stamp, values = conversions.parse_controller_state(msg)
+        except BadInput:
+            self.bad_messages += 1
+            return
+        self.record.controller[joint][stamp] = values
+
+    def _on_reference(self, joint: str, msg: JointTrajectory) -> None:
+        try:
+            self.record.references[joint] = conversions.parse_reference(msg, joint)
+        except BadInput:
+            self.bad_messages += 1
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for name, (_level, _message, values) in conversions.parse_diagnostics(msg).items():
+            self.record.node_diagnostics[name] = values
+            if self.record.plant_state:
+                self.reported_since_end.add(name.lstrip("/"))
+            if name.lstrip("/") == self._plant_name:
+                self.record.plant_diagnostics = values
+                if values.get("state") in ("finished", "diverged"):
+                    self.record.plant_state = values["state"]
+                    self.record.plant_final_step = int(values["final_step"])
+        self._check_done()

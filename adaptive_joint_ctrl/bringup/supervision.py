@@ -1,0 +1,148 @@
+"""The bring-up's processes: finding the executables, starting each with its log,
+stopping them all, and the commands of a scenario's nodes.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from adaptive_joint_ctrl.core.scenario import Scenario
+from adaptive_joint_ctrl.interface.parameters import (
+    PLANT_NODE,
+    REFERENCE_NODE,
+    controller_node_name,
+)
+from adaptive_joint_ctrl.interface.topics import (
+    MAX_RECORD_DEPTH,
+    TELEMETRY_DEPTH,
+)
+
+# How often a wait checks that the children still run, s.
+# The plant's wait, at the end of a run, for its readers to acknowledge every
+# /joint_states: a recorder that fell behind has its missing samples resent in it
+# (docs/ros_interface.md). It returns as soon as they are acknowledged.
+FINISH_ACK_TIMEOUT_S = 10.0
+CHILD_CHECK_S = 0.05
+
+
+STOP_WAIT_S = 5.0
+
+
+KILL_WAIT_S = 2.0
+
+
+def executable(name: str) -> str | None:
+    """An installed console script: next to this Python first, then on PATH."""
+    local = Path(sys.executable).parent / name
+    if local.is_file():
+        return str(local)
+    return shutil.which(name)
+
+
+@dataclass
+class Child:
+    name: str
+    process: subprocess.Popen
+    log_path: Path
+
+
+def start_child(name: str, command: list[str], log_dir: Path,
+                env: dict[str, str] | None = None) -> Child:
+    """Start ``command`` with its output in ``log_dir/<name>.log``, in ``env`` (default:
+    this process's environment)."""
+    log_dir.mkdir(parents=True, exist_ok=True)
+    log_path = log_dir / f"{name}.log"
+    log = open(log_path, "w", encoding="utf-8")  # noqa: SIM115 - the child owns it
+    process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT,
+                               env=os.environ.copy() if env is None else env)
+    log.close()
+    return Child(name, process, log_path)
+
+
+def stop_children(children: Sequence[Child]) -> dict[str, int | None]:
+    """Stop the children one at a time, the last started first: SIGINT, then SIGTERM
+    after ``STOP_WAIT_S``, then SIGKILL after ``KILL_WAIT_S``; return the exit codes.
+
+    One at a time because Fast DDS 2.14 can deadlock destroying a participant while it
+    is still processing the departure of another one (gdb: ``destroy_participant``
+    waiting in ``set_listener`` while a receive thread in ``onWriterDiscovery`` waits
+    for a lock); stopping every process at once made that race likely.
+    """
+    for child in reversed(children):
+        for sig, wait in ((signal.SIGINT, STOP_WAIT_S), (signal.SIGTERM, KILL_WAIT_S),
+                          (signal.SIGKILL, KILL_WAIT_S)):
+            if child.process.poll() is not None:
+                break
+            child.process.send_signal(sig)
+            try:
+                child.process.wait(timeout=wait)
+            except subprocess.TimeoutExpired:
+                pass
+    return {child.name: child.process.poll() for child in children}
+
+
+def node_command(exe: str, node_name: str, params_file: Path,
+                 extra: Sequence[str] = ()) -> list[str]:
+    return [exe, "--ros-args", "-r", f"__node:={node_name}", "--params-file",
+            str(params_file), *extra]
+
+
+def system_commands(scenario: Scenario, params_file: Path, timing_mode: str,
+                    extra_subscribers: int, realtime_priority: int = 0
+                    ) -> list[tuple[str, list[str]]]:
+    """``(name, command)`` of the reference generator, controllers and plant.
+
+    ``realtime_priority`` (``SCHED_FIFO``, 0 for none) goes to the processes of the loop,
+    the controllers and the plant; the reference generator only latches its horizons.
+    A realtime run's record
+    writers keep the whole run (``record_depth``): see ``realtime_record_depth``.
+    """
+    missing = [n for n in ("reference_generator", "joint_controller", "plant_sim")
+               if executable(n) is None]
+    if missing:
+        raise FileNotFoundError(f"executables {missing} are not installed (pip install -e .)")
+    commands = [(REFERENCE_NODE, node_command(executable("reference_generator"),
+                                              REFERENCE_NODE, params_file))]
+    loop_params = ["-p", f"realtime_priority:={realtime_priority}"]
+    if timing_mode == "realtime":
+        loop_params += ["-p",
+                        f"record_depth:={realtime_record_depth(scenario.timing.n_steps)}"]
+    for joint in scenario.joint_names:
+        name = controller_node_name(joint)
+        commands.append((name, node_command(
+            executable("joint_controller"), name, params_file,
+            ["-p", f"extra_subscribers:={extra_subscribers}",
+             *loop_params])))
+    commands.append((PLANT_NODE, node_command(
+        executable("plant_sim"), PLANT_NODE, params_file,
+        ["-p", f"timing_mode:={timing_mode}", "-p", "autostart:=false",
+         "-p", f"extra_subscribers:={extra_subscribers}",
+         "-p", f"ack_timeout:={FINISH_ACK_TIMEOUT_S}", *loop_params])))
+    return commands
+
+
+def realtime_record_depth(n_steps: int) -> int:
+    """The record writers' depth in a realtime run of ``n_steps``: all of it, within
+    ``TELEMETRY_DEPTH`` and ``MAX_RECORD_DEPTH``.
+
+    A realtime loop does not wait for the collector or a recorder. Starved of CPU next to
+    a ``SCHED_FIFO`` loop, they fell more than the default 1000 steps behind, their
+    transport dropped samples, and the writer no longer held them to resend: 2 of 4
+    bring-ups lost 33 to 96 steps at 1000, none of 4 at 4000 (docs/performance.md).
+    """
+    return min(MAX_RECORD_DEPTH, max(TELEMETRY_DEPTH, n_steps + 1))
+
+
+def recorded_topics(joint_names: Sequence[str]) -> list[str]:
+    topics = ["/joint_states", "/clock", "/applied_effort", "/disturbance", "/diagnostics"]
+    for joint in joint_names:
+        topics += [f"/{joint}/joint_state", f"/{joint}/effort", f"/{joint}/controller_state",
+                   f"/{joint}/reference"]
+    return topics

@@ -1,0 +1,188 @@
+"""A node's process: the body of every node's ``main``, and the workarounds for rclpy and
+Fast DDS that it needs, each with its reason.
+"""
+
+from __future__ import annotations
+
+import faulthandler
+import gc
+import os
+import signal
+import sys
+import threading
+from collections.abc import Callable, Sequence
+
+from rclpy.node import Node
+
+from adaptive_joint_ctrl.interface.parameters import RosParam
+from adaptive_joint_ctrl.runtime import scheduling
+from adaptive_joint_ctrl.runtime.diagnostics import NodeDiagnostics
+from adaptive_joint_ctrl.runtime.params import declare
+
+TEAR_DOWN_LIMIT_S = 5.0
+
+
+TEAR_DOWN_ABANDONED = "tear-down abandoned"
+
+
+def spin_node(build: Callable[[], Node], args: list[str] | None = None) -> int:
+    """The body of every node's ``main``: init, build, spin, shut down in ``finally``.
+
+    It declares ``realtime_priority`` on the node (``apply_realtime_priority``).
+    A node that refuses its configuration at start-up (``ValueError``) logs why and the
+    process exits with status 2; SIGINT and SIGTERM end the spin cleanly (status 0).
+    It ends the process itself once the executor existed (see the comment there), so
+    call it only as a process's entry point. A tear-down that hangs is abandoned after
+    ``TEAR_DOWN_LIMIT_S`` with every thread's stack on stderr (``_bound_tear_down``);
+    SIGUSR1 prints them at any time.
+    """
+    import rclpy
+    import rclpy.experimental
+    from rclpy.executors import ExternalShutdownException
+
+    rclpy.init(args=args)
+    # `kill -USR1 <pid>` prints every thread's stack: what a hung node is doing.
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
+    node = None
+    executor = None
+    status = 0
+    stopping, torn_down = threading.Event(), threading.Event()
+    threading.Thread(target=_bound_tear_down,
+                     args=(stopping, torn_down, TEAR_DOWN_LIMIT_S, lambda: status),
+                     name="tear_down_watchdog", daemon=True).start()
+    try:
+        node = build()
+        apply_realtime_priority(node)
+        freeze_start_up_objects()
+        executor = rclpy.experimental.EventsExecutor()
+        executor.add_node(node)
+        # EventsExecutor.spin() of rclpy 7.1.6 busy-waits without serving timers,
+        # services or signals here; a spin_once loop does all three.
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as error:
+        rclpy.logging.get_logger("startup").fatal(f"refused configuration: {error}")
+        status = 2
+    except Exception:  # noqa: BLE001 - see below
+        if rclpy.ok():
+            raise
+        # SIGINT or SIGTERM shut the context down in the middle of an rclpy call (the
+        # start-up's parameter declarations, or between the loop's check and its wait),
+        # which then fails on the invalid context: that is a clean stop.
+    finally:
+        stopping.set()
+        _tear_down(executor, node)
+        torn_down.set()
+    if executor is not None:
+        # A signal that lands while the node is being added leaves callbacks registered,
+        # and destroying the EventsExecutor then aborts the process. Everything is shut
+        # down by now, so leave without running its destructor.
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(status)
+    return status
+
+
+def freeze_start_up_objects() -> None:
+    """Move every object of the start-up (imports, the node) out of the collector's reach.
+
+    Python's cyclic collector scans its young and middle generations every few hundred
+    allocations. Without this, the first middle-generation collection after start-up still
+    walked the objects the start-up had left there: 0.8 to 1.1 ms in the plant, one missed
+    1 kHz deadline per run, at the same step every time (docs/performance.md). Frozen objects are
+    never scanned again; what the loop allocates later is still collected.
+    """
+    gc.collect()
+    gc.freeze()
+
+
+def realtime_priority_param() -> RosParam:
+    """The ``realtime_priority`` parameter every node process declares."""
+    return RosParam("realtime_priority", 0, "SCHED_FIFO priority of every thread of this "
+                    "process (1 to 98; 0 keeps the default scheduler): for the realtime "
+                    "mode, see docs/ros_interface.md", 0, scheduling.MAX_PRIORITY,
+                    read_only=True)
+
+
+def apply_realtime_priority(node: Node) -> int:
+    """Declare ``realtime_priority`` on ``node`` and apply it to the whole process.
+
+    Returns the priority (0: the default scheduler was kept). Raises ``ValueError`` with
+    the reason when the kernel refuses it: a node asked to run real-time does not start
+    without it.
+    """
+    priority = declare(node, (realtime_priority_param(),))["realtime_priority"]
+    if priority:
+        threads = scheduling.set_fifo_priority(priority)
+        node.get_logger().info(f"SCHED_FIFO priority {priority} on all {threads} threads "
+                               "of this process")
+    diagnostics = getattr(node, "diagnostics", None)
+    if isinstance(diagnostics, NodeDiagnostics):
+        diagnostics.set_value("realtime_priority", priority)
+    return priority
+
+
+def _bound_tear_down(stopping: threading.Event, torn_down: threading.Event,
+                     limit_s: float, status: Callable[[], int]) -> None:
+    """Once the spin has ended (``stopping``), give the tear-down ``limit_s``; past
+    that, print every thread's stack and end the process with ``status()``.
+
+    A node whose tear-down hung ignored every later signal (rclpy's handlers stay
+    installed) and was killed with nothing on record; this way it stops on time and
+    says where it hung.
+    """
+    stopping.wait()
+    if torn_down.wait(limit_s):
+        return
+    sys.stderr.write(f"[ERROR] {TEAR_DOWN_ABANDONED}: not done {limit_s} s after the spin "
+                     "ended; exiting without it. Threads:\n")
+    faulthandler.dump_traceback(all_threads=True)
+    sys.stderr.flush()
+    os._exit(status())
+
+
+def _tear_down(executor: object, node: Node | None) -> None:
+    """Executor first, then node, then context: the EventsExecutor aborts the process if
+    it is destroyed while a node's callbacks are still registered with it."""
+    import rclpy
+
+    try:
+        release_nodes(executor, [] if node is None else [node])
+        rclpy.try_shutdown()
+    except Exception:  # noqa: BLE001 - see below
+        if rclpy.ok():
+            raise
+
+
+def release_nodes(executor: object, nodes: Sequence[Node]) -> None:
+    """Take ``nodes`` off ``executor`` (may be None), shut it down, destroy the nodes.
+
+    Their timers are cancelled first, so no timer event is in flight while the executor
+    lets go: the EventsExecutor aborts the process if it is destroyed while a node's
+    callbacks are still registered with it.
+    """
+    for node in nodes:
+        for timer in list(node.timers):
+            timer.cancel()
+        if executor is not None:
+            executor.remove_node(node)
+    if executor is not None:
+        executor.shutdown()
+    for node in nodes:
+        node.destroy_node()
+
+
+def release_context(context: object, executor: object = None,
+                    nodes: Sequence[Node] = ()) -> None:
+    """End a context made in a process that goes on (the bring-up, a test): its nodes,
+    the executor, then the context and its DDS participant.
+
+    ``rclpy.try_shutdown`` alone leaves the participant alive until every node on it is
+    destroyed: its readers stay matched to the next run's publishers in the same domain
+    and slow that run down (docs/performance.md, "Results after the participant fix").
+    """
+    release_nodes(executor, nodes)
+    context.try_shutdown()
+    context.destroy()
