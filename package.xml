@@ -29,6 +29,8 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <!-- rosbags comes from PyPI: `pip install rosbags==0.11.9` where rosdep lacks the key. -->
   <exec_depend>python3-rosbags-pip</exec_depend>
+  <!-- Pinocchio, for the six-joint PUMA 560: ros-jazzy-pinocchio from apt, or `pip install pin`. -->
+  <exec_depend>pinocchio</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 
