@@ -43,7 +43,8 @@ from adaptive_joint_ctrl.interface.topics import (
     default_qos,
     telemetry_qos,
 )
-from adaptive_joint_ctrl.runtime.diagnostics import LogHistogram, NodeDiagnostics, spin_node
+from adaptive_joint_ctrl.runtime.diagnostics import LogHistogram, NodeDiagnostics
+from adaptive_joint_ctrl.runtime.node_process import spin_node
 from adaptive_joint_ctrl.runtime.params import declare
 from plant_sim.disturbances import DisturbanceSchedule, disturbance_from_dict
 from plant_sim.model import (
