@@ -58,7 +58,12 @@ def test_every_thesis_case_has_a_faithful_file():
         assert scenario.timing.control_period_s == 0.001, name
 
 
-@pytest.mark.parametrize("name", list_scenarios())
+# The six-joint scenarios have their own, shorter runs: test_puma6.py.
+TWO_LINK_SCENARIOS = [n for n in list_scenarios()
+                      if load_scenario(n).model_kind == "puma560_2link"]
+
+
+@pytest.mark.parametrize("name", TWO_LINK_SCENARIOS)
 def test_scenario_stays_finite_or_diverges_as_its_file_says(run, name):
     scenario = load_scenario(name)
     result = run(name)

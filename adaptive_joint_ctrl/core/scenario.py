@@ -29,7 +29,8 @@ from plant_sim.disturbances import (
     DisturbanceSchedule,
     disturbance_from_dict,
 )
-from plant_sim.model import ArmModel, PlantConditions, Puma560Params, Puma560TwoLink
+from plant_sim.model import ArmModel, PlantConditions
+from plant_sim.models import DEFAULT_MODEL, NO_OFFSET, build_arm_model
 
 PACKAGE_NAME = "adaptive_joint_ctrl"
 
@@ -88,6 +89,11 @@ class Scenario:
     def joint_names(self) -> tuple[str, ...]:
         return self.model.joint_names
 
+    @property
+    def model_kind(self) -> str:
+        """The plant model's name (``plant.model``), as ``plant_sim.models`` knows it."""
+        return str(self.raw.get("plant", {}).get("model", DEFAULT_MODEL))
+
     def schedule(self) -> DisturbanceSchedule:
         """A fresh disturbance schedule for this scenario."""
         return DisturbanceSchedule(self.joint_names, self.disturbances, self.initial_conditions)
@@ -140,12 +146,15 @@ def arm_controller_builders() -> dict[str, Any]:
 
 
 def _model_from_dict(plant: Mapping[str, Any]) -> ArmModel:
-    kind = plant.get("model", "puma560_2link")
-    if kind != "puma560_2link":
-        raise ValueError(f"unknown plant model {kind!r}; known: ['puma560_2link']")
-    params = Puma560Params(**{k: float(v) for k, v in plant.get("params", {}).items()})
-    names = plant.get("joint_names", ["shoulder", "elbow"])
-    return Puma560TwoLink(params, names)
+    """The ``plant`` section's arm: ``model`` (``puma560_2link`` by default, or
+    ``puma560``), with ``params`` and ``joint_names`` for the two-link arm and
+    ``payload_offset_m`` and ``friction`` for the six-joint one."""
+    friction = plant.get("friction", False)
+    if not isinstance(friction, bool):
+        raise ValueError(f"plant.friction must be true or false, got {friction!r}")
+    return build_arm_model(str(plant.get("model", DEFAULT_MODEL)), plant.get("joint_names"),
+                           plant.get("params"), plant.get("payload_offset_m", NO_OFFSET),
+                           friction)
 
 
 def _effort_limits(plant: Mapping[str, Any], names: tuple[str, ...]) -> tuple[float | None, ...]:

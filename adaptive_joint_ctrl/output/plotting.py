@@ -3,7 +3,9 @@
 No rclpy here, and no computation beyond unit conversion: every function takes a finished
 ``SimulationResult`` and writes a PNG. Angles and errors are shown in degrees (figures
 only; everything else in the package is radians), torques in N m. Disturbance events
-(``result.event_times``) are drawn as dashed vertical lines on every axis.
+(``result.event_times``) are drawn as dashed vertical lines on every axis. Each joint has
+a column of panels; past ``MAX_COLUMNS`` joints the columns wrap into further bands of
+rows, so a six-joint arm gives two bands of three.
 """
 
 from __future__ import annotations
@@ -23,8 +25,39 @@ from adaptive_joint_ctrl.core.simulation import SimulationResult  # noqa: E402
 
 DPI = 110
 EVENT_STYLE = {"color": "0.45", "linestyle": "--", "linewidth": 0.8}
+MAX_COLUMNS = 3
+COLUMN_WIDTH_IN = 5.0
 GAIN_ROWS = (("k_i", "K_i [N m]"), ("k_p", "K_p [N m/rad]"), ("k_d", "K_d [N m s/rad]"),
              ("k_f", "K_f [N m s²/rad]"))
+
+
+def _joint_axes(n_joints: int, rows: int, band_height_in: float, extra_height_in: float = 0.0
+                ) -> tuple[plt.Figure, np.ndarray]:
+    """A figure with ``rows`` panels per joint, joints in at most ``MAX_COLUMNS`` columns.
+
+    Returns the figure and ``axes[row, joint]``, shape (rows, n_joints); every axis
+    shares the time axis, and each joint's last row shows its labels. Grid cells of no
+    joint (the last band's tail) are hidden.
+    """
+    columns = min(n_joints, MAX_COLUMNS)
+    bands = math.ceil(n_joints / columns)
+    fig, grid = plt.subplots(bands * rows, columns,
+                             figsize=(COLUMN_WIDTH_IN * columns,
+                                      band_height_in * bands + extra_height_in),
+                             sharex=True, squeeze=False)
+    axes = np.empty((rows, n_joints), dtype=object)
+    for j in range(bands * columns):
+        band, column = divmod(j, columns)
+        for row in range(rows):
+            ax = grid[band * rows + row, column]
+            if j < n_joints:
+                axes[row, j] = ax
+            else:
+                ax.set_visible(False)
+        if j < n_joints:
+            # sharex hides the time labels of every band but the last one.
+            axes[-1, j].tick_params(labelbottom=True)
+    return fig, axes
 
 
 def _mark_events(ax: plt.Axes, events: Sequence[tuple[float, str]], label: bool) -> None:
@@ -68,8 +101,7 @@ def plot_run(result: SimulationResult, path: Path, title: str | None = None) -> 
     Path
         ``path``.
     """
-    n = len(result.joint_names)
-    fig, axes = plt.subplots(3, n, figsize=(5.0 * n, 7.5), sharex=True, squeeze=False)
+    fig, axes = _joint_axes(len(result.joint_names), 3, 7.5)
     t = result.t
     for j, name in enumerate(result.joint_names):
         ax_angle, ax_error, ax_torque = axes[:, j]
@@ -109,9 +141,7 @@ def plot_gains(result: SimulationResult, path: Path, title: str | None = None) -
     title : str, optional
         Figure title; ``"<scenario>: gains"`` by default.
     """
-    n = len(result.joint_names)
-    fig, axes = plt.subplots(len(GAIN_ROWS), n, figsize=(5.0 * n, 8.0), sharex=True,
-                             squeeze=False)
+    fig, axes = _joint_axes(len(result.joint_names), len(GAIN_ROWS), 8.0)
     for j, name in enumerate(result.joint_names):
         for row, (attr, label) in enumerate(GAIN_ROWS):
             ax = axes[row, j]
@@ -156,9 +186,7 @@ def plot_overlay(results: Mapping[str, SimulationResult], path: Path,
     unknown = [q for q in quantities if q not in units]
     if unknown:
         raise ValueError(f"plot_overlay: unknown quantities {unknown}; known: {sorted(units)}")
-    fig, axes = plt.subplots(len(quantities), len(names),
-                             figsize=(5.0 * len(names), 2.6 * len(quantities) + 0.8),
-                             sharex=True, squeeze=False)
+    fig, axes = _joint_axes(len(names), len(quantities), 2.6 * len(quantities), 0.8)
     for label, result in results.items():
         for row, quantity in enumerate(quantities):
             values = getattr(result, quantity)

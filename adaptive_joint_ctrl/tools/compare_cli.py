@@ -29,6 +29,7 @@ matplotlib.use("Agg")  # files only, never a display: must precede pyplot
 
 import matplotlib.pyplot as plt  # noqa: E402
 
+from adaptive_joint_ctrl.core.scenario import load_scenario  # noqa: E402
 from adaptive_joint_ctrl.output.plotting import plot_overlay  # noqa: E402
 from adaptive_joint_ctrl.tools import sweeps  # noqa: E402
 
@@ -59,9 +60,13 @@ def _progress(done: int, total: int) -> None:
         print(f"  {done}/{total} runs", file=sys.stderr, flush=True)
 
 
-def run_compare(scenarios: Sequence[str], specs: Sequence[sweeps.ControllerSpec],
+def run_compare(scenarios: Sequence[str], specs: Sequence[sweeps.ControllerSpec] | None,
                 out: Path, figures: Path) -> str:
-    """Run and draw the comparison; return its markdown."""
+    """Run and draw the comparison; return its markdown.
+
+    ``specs`` None: each scenario's arm gets its own controllers file
+    (``sweeps.controllers_path``), since gains are per joint of an arm.
+    """
     out.mkdir(parents=True, exist_ok=True)
     cases = []
     sections = []
@@ -69,7 +74,9 @@ def run_compare(scenarios: Sequence[str], specs: Sequence[sweeps.ControllerSpec]
         point = sweeps.SweepPoint("compare", name, 0.0)
         runs = {}
         diverged = []
-        for spec in specs:
+        mine = specs if specs is not None else sweeps.load_controller_specs(
+            model=load_scenario(name).model_kind)
+        for spec in mine:
             case, result = sweeps.run_point(point, spec, keep_result=True)
             cases.append(case)
             # A runaway's torque (1e6 N m and more) would flatten every other curve.
@@ -304,6 +311,9 @@ def build_parser() -> argparse.ArgumentParser:
                              "thesis scenario")
     compare.add_argument("--scenarios", nargs="+", default=None,
                          help="scenario names (default: every thesis scenario)")
+    compare.add_argument("--block", default="compare",
+                         help="name of the generated block --update-doc replaces "
+                         "(default compare; compare-puma6 for the six-joint scenarios)")
     sweep = sub.add_parser("sweep", parents=[common], help="the four stress sweeps")
     sweep.add_argument("--reduced", action="store_true", help="the small CI grid")
     sweep.add_argument("--from-json", type=Path, default=None,
@@ -334,8 +344,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(text, end="")
         _update_doc(args.update_doc, "improved", text)
         return 0
+    # Without --controllers, compare gives each scenario's arm its own file.
+    per_arm = args.command == "compare" and args.controllers is None
     try:
-        specs = sweeps.load_controller_specs(args.controllers)
+        specs = None if per_arm else sweeps.load_controller_specs(args.controllers)
     except (OSError, ValueError, KeyError) as exc:
         print(f"adaptive-joint-compare: bad controllers file: {exc}", file=sys.stderr)
         return 2
@@ -343,7 +355,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command == "compare":
         scenarios = args.scenarios or sweeps.thesis_scenarios()
         text = run_compare(scenarios, specs, args.out, figures)
-        _update_doc(args.update_doc, "compare", text)
+        _update_doc(args.update_doc, args.block, text)
     else:
         if not 1 <= args.workers <= sweeps.MAX_WORKERS:
             print(f"adaptive-joint-compare: --workers must be 1..{sweeps.MAX_WORKERS}",

@@ -41,6 +41,7 @@ from adaptive_joint_ctrl.core.scenario import Scenario, list_scenarios, load_sce
 from adaptive_joint_ctrl.core.simulation import SimulationResult, simulate
 from adaptive_joint_ctrl.output.plotting import plot_overlay, plot_run, plot_series
 from adaptive_joint_ctrl.tools.sim_cli import load_with_overrides
+from plant_sim.models import DEFAULT_MODEL
 
 REPO = Path(__file__).resolve().parents[2]
 DOC = REPO / "docs" / "reproduction.md"
@@ -211,7 +212,9 @@ def metrics_table(cases: Sequence[Case], with_margin: bool = True) -> str:
 
 
 def scenario_cases() -> list[Case]:
-    return [run_case(name) for name in list_scenarios()]
+    """Every scenario of the thesis's plant (the six-joint arm's are in docs/comparison.md)."""
+    return [run_case(name) for name in list_scenarios()
+            if load_scenario(name).model_kind == DEFAULT_MODEL]
 
 
 def accelerator_block(by_name: Mapping[str, Case]) -> str:

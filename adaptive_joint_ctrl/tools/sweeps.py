@@ -33,6 +33,7 @@ from adaptive_joint_ctrl.core.scenario import (
     load_scenario,
 )
 from adaptive_joint_ctrl.core.simulation import SimulationResult, simulate
+from plant_sim.models import DEFAULT_MODEL
 
 # PUMA 560 peak joint torques, N m: joint 2 (thesis joint 1, shoulder) and joint 3
 # (thesis joint 2, elbow).
@@ -65,20 +66,25 @@ class ControllerSpec:
     every_joint: Mapping[str, Any] = field(default_factory=dict)
 
 
-def controllers_path() -> Path:
-    """``config/comparison/controllers.yaml`` in the source tree or the installed share."""
+def controllers_path(model: str = DEFAULT_MODEL) -> Path:
+    """The comparison's controllers for the arm ``model`` in the source tree or the
+    installed share: ``config/comparison/controllers.yaml`` for the thesis's two-link arm,
+    ``controllers_<model>.yaml`` for another (its gains are per joint of that arm)."""
+    filename = "controllers.yaml" if model == DEFAULT_MODEL else f"controllers_{model}.yaml"
     candidates = [Path(__file__).resolve().parents[2] / "config" / "comparison",
                   Path(sys.prefix) / "share" / PACKAGE_NAME / "config" / "comparison"]
     for directory in candidates:
-        path = directory / "controllers.yaml"
+        path = directory / filename
         if path.is_file():
             return path
-    raise FileNotFoundError(f"no controllers.yaml in {[str(c) for c in candidates]}")
+    raise FileNotFoundError(f"no {filename} in {[str(c) for c in candidates]}")
 
 
-def load_controller_specs(path: Path | None = None) -> tuple[ControllerSpec, ...]:
-    """The controllers of the comparison, in file order."""
-    with open(path or controllers_path(), encoding="utf-8") as stream:
+def load_controller_specs(path: Path | None = None, model: str = DEFAULT_MODEL
+                          ) -> tuple[ControllerSpec, ...]:
+    """The controllers of the comparison, in file order: ``path``, or the file of the arm
+    ``model``."""
+    with open(path or controllers_path(model), encoding="utf-8") as stream:
         raw = yaml.safe_load(stream)
     specs = []
     for entry in raw["controllers"]:
@@ -388,7 +394,9 @@ def metrics_table(cases: Sequence[CaseResult]) -> str:
             continue
         peaks = dict(PUMA_PEAK_TORQUES)
         for joint, m in case.metrics.items():
-            within = "yes" if m.max_abs_effort <= peaks.get(joint, math.inf) else "no"
+            # The sources give peak torques for joints 2 and 3 only.
+            within = ("-" if joint not in peaks else
+                      "yes" if m.max_abs_effort <= peaks[joint] else "no")
             lines.append(
                 f"| {case.point.scenario} | {case.controller} | {joint} | "
                 f"{_fmt(m.max_abs_error_rad, 1e3)} | {_fmt(m.rms_error_rad, 1e3)} | "
