@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
-from plant_sim.model import ArmModel, Puma560Params, Puma560TwoLink
+from plant_sim.model import ArmModel, Puma560Params, Puma560TwoLink, compiled_step_available
 
 MODEL_KINDS = ("puma560_2link", "puma560")
 DEFAULT_MODEL = "puma560_2link"
@@ -30,6 +30,13 @@ def model_joint_names(kind: str) -> tuple[str, ...]:
         from plant_sim.puma560 import JOINT_NAMES
         return JOINT_NAMES
     return TWO_LINK_JOINT_NAMES
+
+
+def has_compiled_step(kind: str) -> bool:
+    """Whether a model of ``kind`` has a compiled held step here (the two-link arm's
+    ``plant_sim._puma_rk4``, where it was built; Pinocchio is compiled already)."""
+    _check_kind(kind)
+    return kind == "puma560_2link" and compiled_step_available()
 
 
 def build_arm_model(kind: str = DEFAULT_MODEL, joint_names: Sequence[str] | None = None,

@@ -1,4 +1,5 @@
-"""``plant_sim``: the two-link PUMA 560 plant as a ROS 2 node.
+"""``plant_sim``: the arm (the thesis's two-link PUMA 560, or the six-joint one) as a ROS 2
+node.
 
 It owns sim time. Each step it publishes the state at ``t_k = k * control_period``
 (integer ns) on ``/clock``, ``/joint_states`` and ``/<joint>/joint_state``, collects one
@@ -47,12 +48,14 @@ from adaptive_joint_ctrl.runtime.diagnostics import LogHistogram, NodeDiagnostic
 from adaptive_joint_ctrl.runtime.node_process import spin_node
 from adaptive_joint_ctrl.runtime.params import declare
 from plant_sim.disturbances import DisturbanceSchedule, disturbance_from_dict
-from plant_sim.model import (
-    HELD_STEP_IMPLEMENTATIONS,
-    PlantConditions,
-    Puma560Params,
-    Puma560TwoLink,
-    compiled_step_available,
+from plant_sim.model import HELD_STEP_IMPLEMENTATIONS, PlantConditions, Puma560Params
+from plant_sim.models import (
+    DEFAULT_MODEL,
+    MODEL_KINDS,
+    NO_OFFSET,
+    build_arm_model,
+    has_compiled_step,
+    model_joint_names,
 )
 from plant_sim.stepper import DIVERGENCE_SPEED_RAD_S, PlantStepper
 
@@ -63,7 +66,7 @@ BAD_KEYS = (conversions.NON_FINITE, conversions.WRONG_JOINT, conversions.BAD_ARR
 OTHER_KEYS = ("steps", "effort_timeouts", "safe_actions", "deadline_misses", "late_efforts",
               "saturated", "resets", "external_torques", "state_resends", "repeated_efforts")
 SAFE_ACTIONS = ("hold", "zero", "damping")
-MODELS = ("puma560_2link",)
+MODELS = MODEL_KINDS
 
 
 class HeldRecord(NamedTuple):
@@ -78,16 +81,26 @@ class HeldRecord(NamedTuple):
     efforts: Sequence[float] = ()
 
 
-def base_params() -> tuple[RosParam, ...]:
-    """Parameters read before the joint count is known."""
+def model_param() -> RosParam:
+    """The arm model, read first: the joint names' default is its joints."""
+    return RosParam("model", DEFAULT_MODEL, "arm model: puma560_2link (thesis eq. 4.1) or "
+                    "puma560 (six joints, Pinocchio)", choices=MODELS, read_only=True)
+
+
+def base_params(model: str = DEFAULT_MODEL) -> tuple[RosParam, ...]:
+    """Parameters read before the joint count is known, for the arm ``model``."""
     model_defaults = Puma560Params()
     return (
-        RosParam("joint_names", list(Puma560TwoLink().joint_names), "joints, model order",
-                 read_only=True),
-        RosParam("model", "puma560_2link", "arm model", choices=MODELS, read_only=True),
+        RosParam("joint_names", list(model_joint_names(model)), "joints, model order "
+                 "(default: the model's)", read_only=True),
         *(RosParam(f"model_params.{name}", float(getattr(model_defaults, name)),
-                   f"model constant {name} of eq. 4.1 (SI)", -1e6, 1e6, read_only=True)
+                   f"model constant {name} of eq. 4.1 (SI; puma560_2link only)", -1e6, 1e6,
+                   read_only=True)
           for name in Puma560Params.__dataclass_fields__),
+        RosParam("payload_offset", list(NO_OFFSET), "payload position in frame {6}, m "
+                 "(puma560 only)", read_only=True),
+        RosParam("friction", False, "the table's joint friction (puma560 only)",
+                 read_only=True),
         RosParam("timing_mode", "lockstep", "lockstep (sim time, deterministic) or "
                  "realtime (wall-clock timer, zero-order hold)",
                  choices=("lockstep", "realtime"), read_only=True),
@@ -146,8 +159,10 @@ class PlantSimNode(Node):
 
     def __init__(self, node_name: str = "plant_sim", **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
-        self._params = {p.name: p for p in base_params()}
-        cfg = declare(self, base_params())
+        cfg = declare(self, (model_param(),))
+        base = base_params(cfg["model"])
+        self._params = {p.name: p for p in (model_param(), *base)}
+        cfg.update(declare(self, base))
         self.joint_names = tuple(cfg["joint_names"])
         n = len(self.joint_names)
         self._params.update({p.name: p for p in joint_params(n)})
@@ -197,9 +212,16 @@ class PlantSimNode(Node):
             raise ValueError("effort_limits must be >= 0 (0 = no limit)")
 
     def _build_stepper(self, cfg: dict[str, Any]) -> PlantStepper:
-        model_values = {k.split(".", 1)[1]: v for k, v in cfg.items()
-                        if k.startswith("model_params.")}
-        model = Puma560TwoLink(Puma560Params(**model_values), self.joint_names)
+        defaults = Puma560Params()
+        # Only the constants that differ from eq. 4.1's, so that the six-joint arm can
+        # refuse any that were set.
+        changed = {k.split(".", 1)[1]: v for k, v in cfg.items()
+                   if k.startswith("model_params.")
+                   and v != getattr(defaults, k.split(".", 1)[1])}
+        if len(cfg["payload_offset"]) != 3:
+            raise ValueError(f"payload_offset needs 3 values (m), got {cfg['payload_offset']}")
+        model = build_arm_model(cfg["model"], self.joint_names, changed,
+                                cfg["payload_offset"], cfg["friction"])
         try:
             entries = yaml.safe_load(cfg["disturbances"]) or []
             events = tuple(disturbance_from_dict(entry) for entry in entries)
@@ -209,9 +231,10 @@ class PlantSimNode(Node):
             raise ValueError(f"disturbances: {error}") from error
         self.schedule = schedule
         initial = tuple(cfg["initial_positions"]) + tuple(cfg["initial_velocities"])
-        if cfg["plant_step"] == "compiled" and not compiled_step_available():
-            raise ValueError("plant_step is 'compiled' but plant_sim._puma_rk4 was not built "
-                             "(no C compiler at install time?)")
+        if cfg["plant_step"] == "compiled" and not has_compiled_step(cfg["model"]):
+            raise ValueError(f"plant_step is 'compiled' but the {cfg['model']} model has no "
+                             "compiled step here (plant_sim._puma_rk4 is the two-link arm's, "
+                             "built where a C compiler was at install time)")
         return PlantStepper(model, schedule, limits_from_param(cfg["effort_limits"]),
                             cfg["control_period"], cfg["plant_substeps"], initial,
                             cfg["plant_step"])
@@ -220,7 +243,8 @@ class PlantSimNode(Node):
     def plant_step(self) -> str:
         """The RK4 implementation in use: ``compiled`` or ``python``."""
         wanted = self.stepper.implementation
-        return "compiled" if wanted != "python" and compiled_step_available() else "python"
+        compiled = has_compiled_step(self._cfg["model"])
+        return "compiled" if wanted != "python" and compiled else "python"
 
     def _create_interfaces(self) -> None:
         # /clock too: a recorder records it like the record topics.

@@ -27,6 +27,7 @@ from adaptive_joint_ctrl.interface.parameters import (
     law_params,
 )
 from plant_sim.model import Puma560Params
+from plant_sim.models import DEFAULT_MODEL, NO_OFFSET
 
 PARAMS_DIR = Path(__file__).resolve().parents[2] / "config" / "params"
 GENERATED_HEADER = ("# Generated from config/scenarios/{name}.yaml by\n"
@@ -59,16 +60,25 @@ def controller_params(scenario: Scenario, joint: str) -> dict[str, Any]:
     return params
 
 
-def plant_params(scenario: Scenario) -> dict[str, Any]:
-    """ROS parameters of the plant simulator for ``scenario``."""
+def _model_params(scenario: Scenario) -> dict[str, Any]:
+    """The plant's model options: eq. 4.1's constants for the two-link arm, the payload
+    position and friction switch for the six-joint one."""
     plant = scenario.raw.get("plant", {})
+    if scenario.model_kind != DEFAULT_MODEL:
+        return {"payload_offset": [float(v) for v in plant.get("payload_offset_m", NO_OFFSET)],
+                "friction": bool(plant.get("friction", False))}
     model_values = {**{f.name: getattr(Puma560Params(), f.name) for f in fields(Puma560Params)},
                     **plant.get("params", {})}
+    return {f"model_params.{k}": float(v) for k, v in model_values.items()}
+
+
+def plant_params(scenario: Scenario) -> dict[str, Any]:
+    """ROS parameters of the plant simulator for ``scenario``."""
     timing = scenario.timing
     return {
         "joint_names": list(scenario.joint_names),
-        "model": str(plant.get("model", "puma560_2link")),
-        **{f"model_params.{k}": float(v) for k, v in model_values.items()},
+        "model": scenario.model_kind,
+        **_model_params(scenario),
         "timing_mode": "lockstep",
         "control_period": timing.control_period_s,
         "plant_substeps": timing.plant_substeps,

@@ -43,7 +43,14 @@ from adaptive_joint_ctrl.runtime.diagnostics import NodeDiagnostics
 from adaptive_joint_ctrl.runtime.node_process import spin_node
 from adaptive_joint_ctrl.runtime.params import declare
 from plant_sim.disturbances import DisturbanceSchedule, disturbance_from_dict
-from plant_sim.model import PlantConditions, Puma560Params, Puma560TwoLink
+from plant_sim.model import PlantConditions, Puma560Params
+from plant_sim.models import (
+    DEFAULT_MODEL,
+    MODEL_KINDS,
+    NO_OFFSET,
+    build_arm_model,
+    model_joint_names,
+)
 
 MISSING_REFERENCE = "missing_reference"
 BAD_KEYS = (conversions.NON_FINITE, conversions.WRONG_JOINT, conversions.BAD_ARRAYS,
@@ -51,15 +58,27 @@ BAD_KEYS = (conversions.NON_FINITE, conversions.WRONG_JOINT, conversions.BAD_ARR
 KNOWLEDGE = ("exact", "nominal")
 
 
-def base_params() -> tuple[RosParam, ...]:
-    """Parameters read before the joint count is known."""
+def model_param() -> RosParam:
+    """The arm model the controller inverts, read first: the joint names' default is its
+    joints."""
+    return RosParam("model", DEFAULT_MODEL, "arm model: puma560_2link (thesis eq. 4.1) or "
+                    "puma560 (six joints, Pinocchio)", choices=MODEL_KINDS, read_only=True)
+
+
+def base_params(model: str = DEFAULT_MODEL) -> tuple[RosParam, ...]:
+    """Parameters read before the joint count is known, for the arm ``model``."""
     model_defaults = Puma560Params()
     return (
-        RosParam("joint_names", list(Puma560TwoLink().joint_names), "joints, model order",
-                 read_only=True),
+        RosParam("joint_names", list(model_joint_names(model)), "joints, model order "
+                 "(default: the model's)", read_only=True),
         *(RosParam(f"model_params.{name}", float(getattr(model_defaults, name)),
-                   f"model constant {name} of eq. 4.1 (SI)", -1e6, 1e6, read_only=True)
+                   f"model constant {name} of eq. 4.1 (SI; puma560_2link only)", -1e6, 1e6,
+                   read_only=True)
           for name in Puma560Params.__dataclass_fields__),
+        RosParam("payload_offset", list(NO_OFFSET), "payload position in frame {6}, m "
+                 "(puma560 only)", read_only=True),
+        RosParam("friction", False, "the table's joint friction (puma560 only)",
+                 read_only=True),
         RosParam("model_knowledge", "exact", "exact: told the payload/gravity schedule; "
                  "nominal: no payload, nominal gravity", choices=KNOWLEDGE, read_only=True),
         RosParam("payload_kg", 0.0, "initial payload the exact model assumes, kg", 0.0, 1e4,
@@ -103,7 +122,8 @@ class ComputedTorqueControllerNode(Node):
 
     def __init__(self, node_name: str = "computed_torque_controller", **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
-        cfg = declare(self, base_params())
+        cfg = declare(self, (model_param(),))
+        cfg.update(declare(self, base_params(cfg["model"])))
         self.joint_names = tuple(cfg["joint_names"])
         n = len(self.joint_names)
         cfg.update(declare(self, joint_params(n)))
@@ -138,8 +158,12 @@ class ComputedTorqueControllerNode(Node):
                                  f"{len(cfg[name])}")
         gains = [JointGains(float(w), float(z), float(limit)) for w, z, limit in zip(
             cfg["natural_frequency"], cfg["damping_ratio"], cfg["effort_limits"])]
-        values = {k.split(".", 1)[1]: v for k, v in cfg.items() if k.startswith("model_params.")}
-        model = Puma560TwoLink(Puma560Params(**values), self.joint_names)
+        defaults = Puma560Params()
+        changed = {k.split(".", 1)[1]: v for k, v in cfg.items()
+                   if k.startswith("model_params.")
+                   and v != getattr(defaults, k.split(".", 1)[1])}
+        model = build_arm_model(cfg["model"], self.joint_names, changed,
+                                cfg["payload_offset"], cfg["friction"])
         if cfg["model_knowledge"] == "exact":
             conditions_at = _schedule(cfg, self.joint_names).conditions_at
         else:
