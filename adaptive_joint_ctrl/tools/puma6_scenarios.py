@@ -7,6 +7,11 @@ the start pose). Usage::
 
     .venv/bin/python -m adaptive_joint_ctrl.tools.puma6_scenarios --write   # rewrite
     .venv/bin/python -m adaptive_joint_ctrl.tools.puma6_scenarios --check   # 1 if stale
+    .venv/bin/python -m adaptive_joint_ctrl.tools.puma6_scenarios --update-doc docs/comparison.md
+
+The last rewrites the blocks ``puma6-gains`` (the rule's numbers) and ``puma6-margin``
+(the thesis law against the control period and a random torque during the motion, about
+a minute on one core) of docs/comparison.md.
 
 The motion: every joint turns by a quarter turn, as both thesis joints do. The shoulder
 and the elbow make the thesis's motion in the table's DH angles (thesis joint 1 from
@@ -29,10 +34,13 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
 from adaptive_joint_ctrl.core import gain_scaling
-from adaptive_joint_ctrl.core.scenario import Scenario, scenario_from_dict
+from adaptive_joint_ctrl.core.scenario import Scenario, load_scenario, scenario_from_dict
+from adaptive_joint_ctrl.tools.compare_cli import replace_generated_block
+from adaptive_joint_ctrl.tools.reproduction_report import Case, period_cases, run_case
 from plant_sim.puma560 import JOINT_NAMES, QLIM
 
 REPO = Path(__file__).resolve().parents[2]
@@ -153,12 +161,112 @@ def stale_files() -> list[Path]:
             if not path.is_file() or path.read_text(encoding="utf-8") != text]
 
 
+# --- the blocks of docs/comparison.md ---------------------------------------------------
+
+# (scenario, control periods): the two-link sim1_p1 beside the six-joint cases.
+MARGIN_PERIODS_S = (("sim1_p1", (0.001, 0.002)), ("puma6_p1", (0.001, 0.002, 0.003, 0.005)),
+                    ("puma6_p3", (0.001, 0.005, 0.01)))
+MAX_SUBSTEP_S = 0.00025
+RANDOM_SEEDS = tuple(range(5))
+RANDOM_AMPLITUDE_N_M = 10.0
+
+
+def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    return "\n".join(lines + ["| " + " | ".join(row) + " |" for row in rows])
+
+
+def gains_table() -> str:
+    """Per joint: the start pose's inertia and its range along the p = 1 s motion, the
+    scale, and the gains of every law by the rule."""
+    scenario = load_scenario("puma6_p1")
+    inertia = gain_scaling.start_pose_inertias(scenario)
+    along = np.array([np.diag(np.array(scenario.model.mass_matrix(
+        [ref.sample(t).position for ref in scenario.references], scenario.initial_conditions)))
+        for t in np.linspace(0.0, scenario.references[0].period_s, 101)])
+    scales = gain_scaling.inertia_scales(scenario)
+    thesis = scenario.raw["controller"]["joints"]
+    specs = {c["name"]: c for c in controllers_raw()["controllers"]}
+    rows = []
+    for j, name in enumerate(scenario.joint_names):
+        law, pid, seraji = thesis[name], specs["pid"]["joints"][name], \
+            specs["seraji1989"]["joints"][name]
+        rows.append([name, f"{inertia[j]:.3g}", f"{along[:, j].min():.3g} - "
+                     f"{along[:, j].max():.3g}", f"{scales[j]:.4g}",
+                     f"{law['c0']:g} / {law['c3']:g} / {law['k0']:g}",
+                     f"{pid['p']:g} / {pid['i']:g} / {pid['d']:g}",
+                     f"{seraji['delta_1']:g} / {seraji['delta_2']:g} / {seraji['alpha_1']:g}"
+                     f" / {seraji['lambda_1']:g}"])
+    return _table(["joint", "M_jj(q0) [kg m^2]", "M_jj along the motion", "s_j",
+                   "thesis C0 = C1 = C2 / C3 / k0 = k3", "PID p / i / d",
+                   "Seraji delta_1 / delta_2 / alpha_1 = beta_1 = nu_1 = gamma_1 / lambda_1"],
+                  rows)
+
+
+def _outcome(case: Case) -> list[str]:
+    result = case.result
+    if result.diverged_at_s is not None:
+        return [f"**diverges at {result.diverged_at_s:.3g} s**", "runaway", "-"]
+    margin = case.margin
+    worst = max(result.metrics().items(), key=lambda item: item[1].max_abs_error_rad)
+    return ["stable", f"{np.max(margin):.3g} at {result.t[int(np.argmax(margin))]:.3g} s",
+            f"{worst[1].max_abs_error_rad * 1e3:.3g} ({worst[0]})"]
+
+
+def margin_table() -> str:
+    """The thesis law against the control period (substeps of at most 0.25 ms)."""
+    rows = []
+    for name, periods in MARGIN_PERIODS_S:
+        for case in period_cases(name, periods, max_substep_s=MAX_SUBSTEP_S):
+            period = case.scenario.timing.control_period_s
+            rows.append([name, f"{period * 1e3:g} ms", *_outcome(case)])
+    return _table(["scenario", "period", "thesis law", "peak lambda dt", "max abs e [mrad]"],
+                  rows)
+
+
+def random_table() -> str:
+    """The thesis law under random torque during the motion (0-1 s), 1 ms."""
+    rows = []
+    for name in ("sim1_p1", "puma6_p1"):
+        cases = []
+        for seed in RANDOM_SEEDS:
+            event = {"type": "random_torque", "t_start_s": 0.0, "t_end_s": 1.0,
+                     "amplitude": RANDOM_AMPLITUDE_N_M, "distribution": "uniform",
+                     "hold_s": 0.01, "seed": seed}
+            cases.append(run_case(name, {"disturbances": [event]}))
+        diverged = [c for c in cases if c.result.diverged_at_s is not None]
+        stable = [c for c in cases if c.result.diverged_at_s is None]
+        worst = max((max(m.max_abs_error_rad for m in c.result.metrics().values())
+                     for c in stable), default=None)
+        rows.append([name, f"{len(diverged)} of {len(cases)}",
+                     "-" if worst is None else f"{worst * 1e3:.3g}"])
+    return _table(["scenario", "diverged", "worst max abs e of the stable runs [mrad]"], rows)
+
+
+def doc_blocks() -> dict[str, str]:
+    return {"puma6-gains": gains_table() + "\n",
+            "puma6-margin": margin_table() + "\n\n" + f"Random torque of up to "
+            f"{RANDOM_AMPLITUDE_N_M:g} N m on every joint during the motion (0-1 s), uniform, "
+            f"a new draw every 10 ms, seeds {RANDOM_SEEDS[0]}-{RANDOM_SEEDS[-1]}, 1 ms:\n\n"
+            + random_table() + "\n"}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     group = parser.add_mutually_exclusive_group(required=True)
     group.add_argument("--write", action="store_true", help="rewrite every generated file")
     group.add_argument("--check", action="store_true", help="exit 1 if any is out of date")
+    group.add_argument("--update-doc", type=Path, default=None,
+                       help="markdown file whose puma6-gains and puma6-margin blocks to "
+                       "rewrite (docs/comparison.md)")
     args = parser.parse_args(argv)
+    if args.update_doc is not None:
+        text = args.update_doc.read_text(encoding="utf-8")
+        for name, content in doc_blocks().items():
+            text = replace_generated_block(text, name, content)
+            print(f"block {name}:\n{content}")
+        args.update_doc.write_text(text, encoding="utf-8")
+        return 0
     if args.write:
         for path, text in generated_files().items():
             path.write_text(text, encoding="utf-8")
