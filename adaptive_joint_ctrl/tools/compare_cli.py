@@ -29,6 +29,7 @@ matplotlib.use("Agg")  # files only, never a display: must precede pyplot
 
 import matplotlib.pyplot as plt  # noqa: E402
 
+from adaptive_joint_ctrl.core import gain_scaling  # noqa: E402
 from adaptive_joint_ctrl.core.scenario import load_scenario  # noqa: E402
 from adaptive_joint_ctrl.output.plotting import plot_overlay  # noqa: E402
 from adaptive_joint_ctrl.tools import sweeps  # noqa: E402
@@ -236,16 +237,17 @@ def run_sweeps(grid: sweeps.Grid, specs: Sequence[sweeps.ControllerSpec], out: P
 
 def pid_tuning_table(scenarios: Sequence[str], frequencies: Sequence[float]) -> str:
     """The PID tuning grid of docs/comparison.md: pole placement ``(s + w)^3`` on each
-    joint's largest inertia with the 10 kg payload, feedforward of inertia and viscous
-    friction; cells = max |e| in mrad / max |tau| in N m."""
-    inertia = {"shoulder": 13.4, "elbow": 2.58}
-    viscous = {"shoulder": 1.0, "elbow": 0.5}
+    joint's inertia at the first scenario's start pose (``gain_scaling.pid_gains``; on the
+    thesis's arm the largest, 13.4 and 2.58 kg m^2 with the 10 kg payload), feedforward of
+    inertia and viscous friction; cells = max |e| in mrad / max |tau| in N m."""
+    arm = load_scenario(scenarios[0])
+    inertias = gain_scaling.start_pose_inertias(arm)
+    viscous = gain_scaling.joint_viscous_friction(arm)
     lines = ["| w [rad/s] | " + " | ".join(scenarios) + " |",
              "|" + "---|" * (len(scenarios) + 1)]
     for w in frequencies:
-        joints = {n: {"p": 3 * m * w * w, "i": m * w ** 3, "d": 3 * m * w,
-                      "ff_velocity": viscous[n], "ff_acceleration": m}
-                  for n, m in inertia.items()}
+        joints = {n: gain_scaling.pid_gains(m, b, w)
+                  for n, m, b in zip(arm.joint_names, inertias, viscous)}
         spec = sweeps.ControllerSpec("pid", "pid", joints=joints)
         cells = []
         for name in scenarios:
