@@ -131,3 +131,20 @@ def test_plant_options_of_the_wrong_model_are_refused(plant, message):
     base["plant"].update(plant)
     with pytest.raises(ValueError, match=message):
         scenario_from_dict(base)
+
+
+def test_six_joint_figures_wrap_into_two_bands_of_three():
+    import matplotlib.pyplot as plt
+
+    from adaptive_joint_ctrl.output.plotting import _joint_axes
+
+    for n, hidden in ((2, 0), (6, 0), (5, 1)):
+        fig, axes = _joint_axes(n, 3, 7.5)
+        assert axes.shape == (3, n)
+        columns = min(n, 3)
+        assert fig.get_size_inches()[0] == pytest.approx(5.0 * columns)
+        assert sum(not ax.get_visible() for ax in fig.axes) == 3 * hidden
+        if n > 3:  # joint 4 opens the second band, under joint 1
+            assert axes[0, 3].get_subplotspec().rowspan.start == 3
+            assert axes[0, 3].get_subplotspec().colspan.start == 0
+        plt.close(fig)
