@@ -13,6 +13,7 @@ CONSOLE_SCRIPTS = [
     "bag_record = adaptive_joint_ctrl.nodes.bag_record:main",
     "bag_analyze = adaptive_joint_ctrl.tools.bag_analyze:main",
     "bag_replay = adaptive_joint_ctrl.nodes.bag_replay:main",
+    "bag_reindex = adaptive_joint_ctrl.tools.bag_reindex:main",
     "adaptive-joint-sim = adaptive_joint_ctrl.tools.sim_cli:main",
     "adaptive-joint-compare = adaptive_joint_ctrl.tools.compare_cli:main",
     "joint_controller = adaptive_joint_ctrl.nodes.joint_controller:main",

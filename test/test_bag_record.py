@@ -35,6 +35,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from adaptive_joint_ctrl.bags.bag_io import BagError, jazzy_typestore
 from adaptive_joint_ctrl.nodes.bag_record import BagRecorder, TopicFilter, run
+from adaptive_joint_ctrl.output.exit_status import ExitStatus
 from adaptive_joint_ctrl.testing import reaped, spin_until
 
 RELIABLE_KEEP_ALL = QoSProfile(history=HistoryPolicy.KEEP_ALL,
@@ -227,7 +228,7 @@ def test_existing_and_unwritable_outputs_are_refused_before_ros(tmp_path: Path,
                                                                 capsys: Any) -> None:
     existing = tmp_path / "exists"
     existing.mkdir()
-    assert run(["--output", str(existing)]) == 1
+    assert run(["--output", str(existing)]) == ExitStatus.REFUSED
     assert "exists already" in capsys.readouterr().err
     a_file = tmp_path / "a_file"
     a_file.write_text("")
@@ -237,7 +238,7 @@ def test_existing_and_unwritable_outputs_are_refused_before_ros(tmp_path: Path,
     if not os.access(locked, os.W_OK):  # root ignores permission bits
         targets.append(locked / "bag")
     for target in targets:
-        assert run(["--output", str(target)]) == 1
+        assert run(["--output", str(target)]) == ExitStatus.REFUSED
         err = capsys.readouterr().err
         assert "cannot create bag" in err and "Traceback" not in err
 

@@ -18,6 +18,7 @@ import functools
 import logging
 import math
 import os
+import struct
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -26,8 +27,14 @@ from typing import Any
 
 import numpy as np
 import yaml
+from mcap.exceptions import McapError
+from mcap.stream_reader import CRCValidationError, StreamReader
+from mcap.writer import CompressionType
+from mcap.writer import Writer as McapLibraryWriter
 from rosbags.highlevel import AnyReader
 from rosbags.interfaces import (
+    Connection,
+    MessageDefinitionFormat,
     Qos,
     QosDurability,
     QosHistory,
@@ -35,7 +42,8 @@ from rosbags.interfaces import (
     QosReliability,
     QosTime,
 )
-from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2 import CompressionMode, StoragePlugin, Writer
+from rosbags.rosbag2.metadata import parse_qos
 from rosbags.rosbag2.writer import WriterError
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
@@ -111,6 +119,78 @@ def check_output_path(path: Path) -> None:
         raise BagError(f"cannot create bag {path}: directory {existing} is not writable")
 
 
+# An MCAP chunk is written out once it holds this much: what a SIGKILLed recorder loses
+# at most, and what ``reindex_bag`` cannot recover.
+MCAP_CHUNK_BYTES = 1 << 20
+# The MCAP library string of our bags.
+MCAP_LIBRARY = "adaptive_joint_ctrl (mcap)"
+# Name of the MCAP metadata record that holds a bag's custom data from its start.
+CUSTOM_DATA_RECORD = "rosbag2_custom_data"
+
+
+class McapStorage:
+    """rosbag2's MCAP storage written by the ``mcap`` library, for ``rosbags``' ``Writer``.
+
+    ``rosbags``' own MCAP writer leaves every chunk's CRC at 0, so a flipped bit in a
+    message went unnoticed by every reader. The ``mcap`` library's writer puts a CRC-32 on
+    every chunk and on the summary; ``rosbags``' reader and ``mcap``'s check them on read.
+    The layout is rosbag2's: profile ``ros2``, one schema per type, one channel per topic
+    with its ``offered_qos_profiles``, and the bag's metadata in a ``rosbag2`` metadata
+    record.
+    """
+
+    def __init__(self, path: Path, compression: CompressionMode) -> None:
+        self.path = path / f"{path.name}.mcap"
+        self._stream = self.path.open("xb")
+        self._writer = McapLibraryWriter(
+            self._stream, chunk_size=MCAP_CHUNK_BYTES, enable_crcs=True,
+            compression=(CompressionType.ZSTD if compression == CompressionMode.STORAGE
+                         else CompressionType.NONE))
+        self._writer.start(profile="ros2", library=MCAP_LIBRARY)
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[int, int] = {}
+
+    def add_msgtype(self, connection: Connection) -> None:
+        encoding = ("ros2msg" if connection.msgdef.format == MessageDefinitionFormat.MSG
+                    else "ros2idl")
+        self._schemas[connection.msgtype] = self._writer.register_schema(
+            connection.msgtype, encoding, connection.msgdef.data.encode())
+
+    def add_connection(self, connection: Connection, offered_qos_profiles: str) -> None:
+        self._channels[connection.id] = self._writer.register_channel(
+            connection.topic, connection.ext.serialization_format,
+            self._schemas[connection.msgtype], {"offered_qos_profiles": offered_qos_profiles})
+
+    def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
+        self._writer.add_message(self._channels[connection.id], timestamp, bytes(data),
+                                 timestamp)
+
+    def add_custom_data(self, custom_data: Mapping[str, str]) -> None:
+        """Write the bag's custom data into the file now, not only into metadata.yaml at
+        the end: ``reindex_bag`` restores it after a recorder was killed."""
+        self._writer.add_metadata(CUSTOM_DATA_RECORD, dict(custom_data))
+
+    def close(self, version: int, metadata: str) -> None:
+        self._writer.add_metadata("rosbag2", {"serialized_metadata": metadata})
+        self._writer.finish()
+        self._stream.close()
+
+    def abort(self) -> None:
+        self._stream.close()
+
+
+class BagWriter(Writer):
+    """``rosbags``' rosbag2 writer with MCAP storage by the ``mcap`` library
+    (``McapStorage``: chunks with CRCs); sqlite3 as ``rosbags`` writes it."""
+
+    STORAGE_PLUGINS = {**Writer.STORAGE_PLUGINS, StoragePlugin.MCAP: McapStorage}
+
+    def record_custom_data(self) -> None:
+        """Write the custom data set so far into the MCAP file (``McapStorage``)."""
+        if isinstance(self.storage, McapStorage) and self.custom_data:
+            self.storage.add_custom_data(self.custom_data)
+
+
 def open_writer(path: str | os.PathLike[str], storage: str = "mcap") -> Writer:
     """Create and open a rosbag2 writer (metadata version 9) at the new directory ``path``.
 
@@ -122,7 +202,7 @@ def open_writer(path: str | os.PathLike[str], storage: str = "mcap") -> Writer:
     path = Path(path)
     plugin = _storage_plugin(storage)
     check_output_path(path)
-    writer = Writer(path, version=BAG_VERSION, storage_plugin=plugin)
+    writer = BagWriter(path, version=BAG_VERSION, storage_plugin=plugin)
     try:
         writer.open()
     except (OSError, WriterError) as exc:
@@ -348,6 +428,126 @@ def _step_messages(factory: MessageFactory, result: SimulationResult, k: int, st
                                                     effort=result.applied_effort[k])
     yield DISTURBANCE_TOPIC, factory.joint_state(stamp, names,
                                                  effort=result.external_torque[k])
+
+
+# ----------------------------------------------------------------------------- reindex
+
+
+@dataclass(frozen=True)
+class ReindexReport:
+    """What ``reindex_bag`` did: messages recovered per topic, and whether the file
+    ended in the middle of a record (its recorder was killed)."""
+
+    path: Path
+    counts: dict[str, int]
+    truncated: bool
+    already_indexed: bool = False
+
+    @property
+    def messages(self) -> int:
+        return sum(self.counts.values())
+
+
+@dataclass
+class _Recovered:
+    schemas: dict[int, Any]
+    channels: dict[int, Any]
+    messages: list[tuple[int, int, bytes]]
+    custom_data: dict[str, str]
+    truncated: bool = False
+
+
+def _read_unindexed(path: Path) -> _Recovered:
+    """Every record of an MCAP file that can be read from its start, with the chunks'
+    CRCs checked. A file cut in the middle of a record ends the reading there."""
+    found = _Recovered({}, {}, [], {})
+    with open(path, "rb") as stream:
+        try:
+            for record in StreamReader(stream, validate_crcs=True).records:
+                kind = type(record).__name__
+                if kind == "Schema":
+                    found.schemas[record.id] = record
+                elif kind == "Channel":
+                    found.channels[record.id] = record
+                elif kind == "Message":
+                    found.messages.append((record.channel_id, record.log_time, record.data))
+                elif kind == "Metadata" and record.name == CUSTOM_DATA_RECORD:
+                    found.custom_data.update(record.metadata)
+        except CRCValidationError as exc:
+            raise BagError(f"{path} is corrupt: {exc}") from None
+        except (McapError, EOFError, ValueError, struct.error):
+            found.truncated = True
+    return found
+
+
+def reindex_bag(path: str | os.PathLike[str]) -> ReindexReport:
+    """Rebuild ``metadata.yaml`` and the MCAP summary and index of a bag whose recorder
+    was killed before it closed the bag, from the messages it had written.
+
+    The equivalent of ``ros2 bag reindex``. What the recorder still held in memory (at
+    most one chunk, ``MCAP_CHUNK_BYTES``) is lost. The file is rewritten through
+    ``open_writer``, so the result has CRCs, a summary and the bag's custom data.
+
+    Raises
+    ------
+    BagError
+        No such bag, a sqlite3 bag, no MCAP file, or a chunk whose CRC does not match.
+    """
+    path = Path(path)
+    if not path.is_dir():
+        raise BagError(f"no bag directory at {path}")
+    if (path / "metadata.yaml").exists():
+        return ReindexReport(path, {}, False, already_indexed=True)
+    if list(path.glob("*.db3")):
+        raise BagError(f"{path} is a sqlite3 bag: its writer commits only when it closes "
+                       "the bag, so a killed sqlite3 recording holds nothing to recover")
+    files = sorted(path.glob("*.mcap"))
+    if len(files) != 1:
+        raise BagError(f"{path} holds {len(files)} .mcap files; reindex expects one")
+    found = _read_unindexed(files[0])
+    unknown = {m[0] for m in found.messages} - set(found.channels)
+    if unknown:
+        raise BagError(f"{files[0]}: messages on channels {sorted(unknown)} that the file "
+                       "never declared")
+    staging = path.parent / f".{path.name}.reindex"
+    if staging.exists():
+        raise BagError(f"{staging} exists: an earlier reindex was interrupted; remove it")
+    counts = _rewrite(found, staging / path.name)
+    rebuilt = staging / path.name
+    os.replace(rebuilt / f"{path.name}.mcap", path / f"{path.name}.mcap")
+    if files[0].name != f"{path.name}.mcap":
+        files[0].unlink()
+    os.replace(rebuilt / "metadata.yaml", path / "metadata.yaml")
+    rebuilt.rmdir()
+    staging.rmdir()
+    return ReindexReport(path, counts, found.truncated)
+
+
+def _rewrite(found: _Recovered, target: Path) -> dict[str, int]:
+    """Write the recovered connections and messages as a new bag at ``target``."""
+    typestore = jazzy_typestore()
+    target.parent.mkdir(parents=True)
+    counts: dict[str, int] = {}
+    with _closing_writer(target, "mcap") as writer:
+        connections = {}
+        for channel_id, channel in found.channels.items():
+            schema = found.schemas.get(channel.schema_id)
+            msgtype = schema.name if schema is not None else ""
+            qos_text = channel.metadata.get("offered_qos_profiles", "")
+            known = msgtype in typestore.types
+            connections[channel_id] = writer.add_connection(
+                channel.topic, msgtype, typestore=typestore if known else None,
+                msgdef=None if known else schema.data.decode(),
+                rihs01=None if known else "",
+                serialization_format=channel.message_encoding,
+                offered_qos_profiles=parse_qos(qos_text) if qos_text else ())
+            counts[channel.topic] = 0
+        for key, value in found.custom_data.items():
+            writer.set_custom_data(key, value)
+        for channel_id, log_time, data in found.messages:
+            writer.write(connections[channel_id], log_time, data)
+            counts[found.channels[channel_id].topic] += 1
+    return counts
 
 
 # ----------------------------------------------------------------------------- reading

@@ -1,69 +1,167 @@
 """``adaptive-joint-run SCENARIO --out DIR``: the distributed system from a scenario file.
 
 It runs ``BringUp`` (``adaptive_joint_ctrl.bringup.run``), writes ``timeseries.csv``,
-``metrics.json`` and the figure, and prints the metrics table. See
-docs/ros_interface.md.
+``metrics.json`` and the figure, prints the metrics table and the verdict on the run,
+and exits with its status (``adaptive_joint_ctrl.output.exit_status``; the README's
+table). SIGINT, SIGTERM and SIGHUP stop every process (the bag is closed) and exit with
+128 + the signal's number. A bad command line, scenario or ``ROS_DOMAIN_ID`` is refused
+in one line with status 2. See docs/ros_interface.md.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from adaptive_joint_ctrl.bringup.run import BringUp
+from adaptive_joint_ctrl.bringup.run import BringUp, Interrupted, NodeLost, RecordIncomplete
 from adaptive_joint_ctrl.core.scenario import load_scenario
+from adaptive_joint_ctrl.output.exit_status import (
+    ExitStatus,
+    RunFacts,
+    check_rate,
+    judge_run,
+    signal_name,
+    signal_status,
+)
 from adaptive_joint_ctrl.output.run_files import metrics_dict, metrics_table, write_run_outputs
+from adaptive_joint_ctrl.runtime.node_process import StopSignals, domain_id_refusal
+
+PROG = "adaptive-joint-run"
+
+
+def seconds(text: str) -> float:
+    """A finite duration > 0 s, for argparse."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number of seconds: {text!r}") from None
+    if not (math.isfinite(value) and value > 0.0):
+        raise argparse.ArgumentTypeError(f"must be a finite number of seconds > 0, got "
+                                         f"{text!r}")
+    return value
+
+
+def rate(text: str) -> float:
+    """A rate in [0, 1], for argparse."""
+    try:
+        return check_rate(float(text), "the rate")
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error).replace("the rate ", "")) from None
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An argument parser whose refusals are one line (no usage block)."""
+
+    def error(self, message: str):  # noqa: D102 - argparse's
+        self.exit(ExitStatus.REFUSED, f"{self.prog}: error: {message} (see --help)\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="adaptive-joint-run",
+    parser = OneLineParser(
+        prog=PROG,
         description="Run a scenario on the distributed ROS 2 system (separate processes).")
     parser.add_argument("scenario", help="scenario name (config/scenarios) or YAML path")
     parser.add_argument("--out", type=Path, default=Path("out/run"), help="output directory")
-    parser.add_argument("--duration", type=float, help="override timing.duration_s, s")
+    parser.add_argument("--duration", type=seconds, help="override timing.duration_s, s")
     parser.add_argument("--timing-mode", choices=("lockstep", "realtime"), default="lockstep")
     parser.add_argument("--no-bag", action="store_true", help="do not record a bag")
     parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
-    parser.add_argument("--timeout", type=float, default=300.0,
+    parser.add_argument("--timeout", type=seconds, default=300.0,
                         help="wall-time bound of the run, s")
     parser.add_argument("--realtime-priority", type=int, default=0, metavar="N",
                         help="SCHED_FIFO priority (1-98) of the plant and controller "
                         "processes, for --timing-mode realtime (default 0: none)")
+    parser.add_argument("--max-miss-rate", type=rate, default=None, metavar="RATE",
+                        help="realtime: fail the run (exit status 7) when more than this "
+                        "fraction of its steps missed their deadline (default: misses "
+                        "are reported only)")
     return parser
+
+
+def output_dir_refusal(out: Path) -> str:
+    """Why ``out`` cannot be the output directory, or an empty string."""
+    existing = out
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if existing == out and not out.is_dir():
+        return f"--out {out} is a file, not a directory"
+    if existing != out and not existing.is_dir():
+        return f"--out {out}: {existing} is a file, not a directory"
+    return ""
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    refused = domain_id_refusal() or output_dir_refusal(args.out)
+    if refused:
+        parser.error(refused)
     overrides = {} if args.duration is None else {"timing.duration_s": args.duration}
-    scenario = load_scenario(args.scenario, overrides)
     try:
+        scenario = load_scenario(args.scenario, overrides)
+        # The first stop signal ends the run's waits; the run then stops every process
+        # (later signals change nothing).
+        stop = StopSignals()
+        stop.install()
         bringup = BringUp(scenario, args.out, args.timing_mode, not args.no_bag,
-                          args.storage, args.timeout, realtime_priority=args.realtime_priority)
-    except ValueError as refused:
-        parser.error(str(refused))
+                          args.storage, args.timeout, realtime_priority=args.realtime_priority,
+                          stop_signal=lambda: stop.signum)
+    except (ValueError, FileNotFoundError) as refused_input:
+        parser.error(str(refused_input).strip("'\""))
     started = time.monotonic()
     try:
         result = bringup.run()
-    except (RuntimeError, FileNotFoundError) as error:
-        print(f"adaptive-joint-run: {error}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print("adaptive-joint-run: interrupted; every process stopped", file=sys.stderr)
-        return 130
+    except Interrupted as interrupted:
+        print(f"{PROG}: stopped by {signal_name(interrupted.signum)}; every process "
+              "stopped", file=sys.stderr)
+        return signal_status(interrupted.signum)
+    except NodeLost as error:
+        print(f"{PROG}: {error}", file=sys.stderr)
+        return _failed(ExitStatus.NODE_FAILED)
+    except RecordIncomplete as error:
+        print(f"{PROG}: {error}", file=sys.stderr)
+        return _failed(ExitStatus.SAMPLES_MISSING)
+    except FileNotFoundError as error:
+        print(f"{PROG}: {error}", file=sys.stderr)
+        return ExitStatus.REFUSED
     wall = time.monotonic() - started
     paths = write_run_outputs(result, args.out)
     print(metrics_table([metrics_dict(result)]), end="")
     print(f"{len(result.t)} steps in {wall:.1f} s wall ({args.timing_mode}); "
           f"outputs: {', '.join(str(p) for p in paths.values())}")
-    unclean = {k: v for k, v in bringup.exit_codes.items() if v not in (0,)}
-    if unclean:
-        print(f"processes that did not exit cleanly: {unclean}", file=sys.stderr)
-    return 0
+    verdict = judge_run(run_facts(bringup, result, args))
+    print(verdict.summary())
+    return verdict.status
+
+
+def _failed(status: ExitStatus) -> int:
+    print(f"run: FAILED (exit status {int(status)} {status.name})", file=sys.stderr)
+    return status
+
+
+def run_facts(bringup: BringUp, result, args: argparse.Namespace) -> RunFacts:
+    """What the finished bring-up did, from the plant's last ``/diagnostics`` and the
+    children's exit statuses."""
+    plant = bringup.record.plant_diagnostics if bringup.record is not None else {}
+
+    def count(key: str) -> int:
+        try:
+            return int(plant.get(key, "0"))
+        except ValueError:
+            return 0
+    failed = {name: f"exit status {code}" for name, code in bringup.exit_codes.items()
+              if code != 0}
+    return RunFacts(
+        diverged_at_s=result.diverged_at_s,
+        expect_divergence=bool(bringup.scenario.expect_divergence),
+        timing_mode=args.timing_mode, n_steps=len(result.t),
+        safe_actions=count("safe_actions"), deadline_misses=count("deadline_misses"),
+        injected_misses=count("injected_misses"), max_miss_rate=args.max_miss_rate,
+        failed_nodes=failed)
 
 
 if __name__ == "__main__":

@@ -10,6 +10,7 @@ and rebuilds a ``SimulationResult`` from the messages. See docs/ros_interface.md
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import rclpy
@@ -44,6 +45,24 @@ RECORD_STALL_S = 10.0
 # The bound of the wait for every node's /diagnostics after the plant's end, s: two of
 # their publication periods (NodeDiagnostics).
 FINAL_DIAGNOSTICS_WAIT_S = 2.0
+
+
+
+
+class NodeLost(RuntimeError):
+    """A node of the run exited, or never did its part in time."""
+
+
+class RecordIncomplete(RuntimeError):
+    """The run ended, but its record lacks samples."""
+
+
+class Interrupted(Exception):
+    """A stop signal came (``BringUp.stop_signal``); every process was stopped."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(f"stopped by signal {signum}")
+        self.signum = signum
 
 
 # --- processes ---------------------------------------------------------------------
@@ -82,13 +101,17 @@ class BringUp:
     """One distributed run; ``run`` returns the result or raises ``RuntimeError``.
 
     ``realtime_priority`` (realtime mode only, else ``ValueError``) is the plant's and the
-    controllers' ``SCHED_FIFO`` priority.
+    controllers' ``SCHED_FIFO`` priority. ``stop_signal()`` returns the number of a stop
+    signal that came, else None: every wait polls it and then raises ``Interrupted``
+    (a signal handler that raised instead would raise inside the executor's callbacks).
     """
 
     def __init__(self, scenario: Scenario, out_dir: Path, timing_mode: str = "lockstep",
                  record_bag: bool = True, storage: str = "mcap", timeout_s: float = 300.0,
-                 log=print, realtime_priority: int = 0) -> None:
+                 log=print, realtime_priority: int = 0,
+                 stop_signal: Callable[[], int | None] = lambda: None) -> None:
         self.scenario = scenario
+        self.stop_signal = stop_signal
         self.out_dir = Path(out_dir)
         self.timing_mode = timing_mode
         self.record_bag = record_bag
@@ -170,7 +193,7 @@ class BringUp:
         self._spin_until(executor, collector.start_client.service_is_ready, 30.0,
                          "the plant's ~/start service")
         if call_trigger(executor, collector.start_client, attempts=5) is None:
-            raise RuntimeError("the plant did not answer ~/start (5 calls)")
+            raise NodeLost("the plant did not answer ~/start (5 calls)")
         self._spin_until(executor, lambda: collector.record.plant_state != "",
                          self.timeout_s, "the plant's report of the end of the run")
         self._wait_for_record(executor, collector)
@@ -196,8 +219,10 @@ class BringUp:
         while not collector.done.done():
             if collector.record.size() != size:
                 size, grew_at = collector.record.size(), time.monotonic()
+            elif (signum := self.stop_signal()) is not None:
+                raise Interrupted(signum)
             elif time.monotonic() - grew_at > RECORD_STALL_S:
-                raise RuntimeError(
+                raise RecordIncomplete(
                     f"the run's record stopped growing {RECORD_STALL_S} s before it was "
                     f"complete (missing: {collector.record.missing(collector.period_ns)}; "
                     f"{collector.bad_messages} messages rejected)")
@@ -243,13 +268,16 @@ class BringUp:
                 checked_at = now
                 self._check_children(what)
                 if now > deadline:
-                    raise RuntimeError(f"timed out after {timeout_s} s waiting for {what} "
+                    raise NodeLost(f"timed out after {timeout_s} s waiting for {what} "
                                        f"{detail()}")
             executor.spin_once(timeout_sec=CHILD_CHECK_S)
 
     def _check_children(self, what: str) -> None:
+        signum = self.stop_signal()
+        if signum is not None:
+            raise Interrupted(signum)
         dead = [c.name for c in self.children if c.process.poll() is not None]
         if dead:
-            raise RuntimeError(f"{dead} exited while waiting for {what}; see "
+            raise NodeLost(f"{dead} exited while waiting for {what}; see "
                                f"{self.out_dir / 'logs'}")
 

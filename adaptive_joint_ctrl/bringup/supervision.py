@@ -4,6 +4,8 @@ stopping them all, and the commands of a scenario's nodes.
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import os
 import shutil
 import signal
@@ -53,15 +55,57 @@ class Child:
     log_path: Path
 
 
+# Linux's prctl option that has the kernel signal a process when its parent dies.
+PR_SET_PDEATHSIG = 1
+# What a child gets when the bring-up dies without stopping it (SIGKILL, a crash):
+# SIGTERM, which every node and the recorder handle like SIGINT, so the bag is closed.
+PARENT_DEATH_SIGNAL = signal.SIGTERM
+
+
+def _libc_prctl():
+    """libc's ``prctl``, loaded here in the parent: the child, between fork and exec,
+    only calls it (no dlopen, no allocation by the loader)."""
+    try:
+        return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6",
+                           use_errno=True).prctl
+    except (OSError, AttributeError):  # not Linux: no parent-death signal
+        return None
+
+
+_PRCTL = _libc_prctl()
+
+
+def die_with_parent(parent_pid: int):
+    """A ``preexec_fn`` that has the kernel send ``PARENT_DEATH_SIGNAL`` to the child when
+    ``parent_pid`` dies, however it dies; None where ``prctl`` is missing.
+
+    Only the bring-up sets it, for the children it starts: a node started by hand or by
+    ``ros2 launch`` keeps the default. The signal comes when the thread that forked the
+    child ends, so children are started from the bring-up's main thread. A parent that
+    died before ``prctl`` took effect is caught by the ``getppid`` check.
+    """
+    if _PRCTL is None:
+        return None
+
+    def set_death_signal() -> None:
+        _PRCTL(PR_SET_PDEATHSIG, int(PARENT_DEATH_SIGNAL), 0, 0, 0)
+        if os.getppid() != parent_pid:
+            os._exit(1)
+
+    return set_death_signal
+
+
 def start_child(name: str, command: list[str], log_dir: Path,
                 env: dict[str, str] | None = None) -> Child:
     """Start ``command`` with its output in ``log_dir/<name>.log``, in ``env`` (default:
-    this process's environment)."""
+    this process's environment). The child gets ``PARENT_DEATH_SIGNAL`` if this process
+    dies first (``die_with_parent``)."""
     log_dir.mkdir(parents=True, exist_ok=True)
     log_path = log_dir / f"{name}.log"
     log = open(log_path, "w", encoding="utf-8")  # noqa: SIM115 - the child owns it
     process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT,
-                               env=os.environ.copy() if env is None else env)
+                               env=os.environ.copy() if env is None else env,
+                               preexec_fn=die_with_parent(os.getpid()))
     log.close()
     return Child(name, process, log_path)
 

@@ -7,9 +7,11 @@ keeps discovering topics from the graph while it runs. Usage::
     bag_record --output runs/sim1 [--storage mcap|sqlite3] [--topics T ...] [--regex R]
                [--ros-args -p use_sim_time:=true]
 
-On SIGINT or SIGTERM it keeps taking messages until none has arrived for a short quiet
-time, then closes the bag, so the bag holds every message that reached it. A full disk or
-an unwritable path stops it with one clear line and exit status 1.
+On SIGINT, SIGTERM or SIGHUP (however many) it keeps taking messages until none has
+arrived for a short quiet time, then closes the bag, so the bag holds every message that
+reached it. A full disk stops it with one clear line and exit status 1, an unwritable or
+existing path with exit status 2. MCAP chunks carry CRCs; a bag whose recorder was
+killed is rebuilt by ``bag_reindex``.
 
 Subscriptions are reliable and KEEP_ALL where every publisher is reliable (best effort
 otherwise), and transient-local where every publisher is: nothing the publishers deliver
@@ -40,7 +42,6 @@ from rclpy.qos import (
     QoSProfile,
     ReliabilityPolicy,
 )
-from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
 from adaptive_joint_ctrl.bags.bag_io import (
@@ -52,6 +53,8 @@ from adaptive_joint_ctrl.bags.bag_io import (
     open_writer,
     qos_from_fields,
 )
+from adaptive_joint_ctrl.output.exit_status import ExitStatus
+from adaptive_joint_ctrl.runtime.node_process import STOP_SIGNALS, StopSignals, init_node_process
 
 # Topics every node has and no run needs; recorded only when named explicitly.
 ROS_INTERNAL_TOPICS = frozenset({"/rosout", "/parameter_events"})
@@ -169,6 +172,7 @@ class BagRecorder(Node):
         self._closed_writer: Any = None
         for key, value in (custom_data or {}).items():
             self._writer.set_custom_data(key, value)
+        self._writer.record_custom_data()
         self._typestore = jazzy_typestore()
         self._connections: dict[str, Any] = {}
         self._subscriptions_by_topic: dict[str, Any] = {}
@@ -318,16 +322,6 @@ def _custom_data(pairs: Sequence[str]) -> dict[str, str]:
     return data
 
 
-class _StopRequest:
-    """Set by SIGINT/SIGTERM; the spin loop then drains the queues and closes the bag."""
-
-    def __init__(self) -> None:
-        self.requested = False
-
-    def __call__(self, signum: int, frame: object) -> None:
-        self.requested = True
-
-
 def spin_until_stopped(executor: Any, recorder: BagRecorder, stop: Callable[[], bool],
                        poll_s: float = 0.1) -> None:
     """Spin until ``stop()`` is true, then until the topics go quiet (bounded).
@@ -348,8 +342,9 @@ def spin_until_stopped(executor: Any, recorder: BagRecorder, stop: Callable[[], 
         pass
 
 
-def run(argv: Sequence[str], context: Any = None) -> int:
-    """Record until a stop signal; return the exit status."""
+def run(argv: Sequence[str], context: Any = None, stop: StopSignals | None = None) -> int:
+    """Record until a stop signal (SIGINT, SIGTERM, SIGHUP, noted by ``stop``); then
+    drain the queues and close the bag, whatever signals come. Returns the exit status."""
     try:
         options = parse_arguments(argv)
         recorder = BagRecorder(options.output, options.storage, options.topics,
@@ -357,26 +352,27 @@ def run(argv: Sequence[str], context: Any = None) -> int:
                                context=context)
     except BagError as exc:
         print(f"bag_record: error: {exc}", file=sys.stderr)
-        return 1
+        return ExitStatus.REFUSED
     from rclpy.experimental import EventsExecutor  # noqa: PLC0415 (experimental module)
 
     executor = EventsExecutor(context=context)
     executor.add_node(recorder)
-    stop = _StopRequest()
-    previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    stop = stop if stop is not None else StopSignals()
+    previous = {s: signal.signal(s, stop) for s in STOP_SIGNALS}
     try:
         spin_until_stopped(executor, recorder, lambda: stop.requested)
     finally:
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
         problem = recorder.close()
         counts = recorder.message_counts()
         executor.shutdown(timeout_sec=1.0)
         recorder.destroy_node()
+        # Only now: a second signal during the close must not interrupt it.
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
     if problem:
         print(f"bag_record: error: {problem}; the bag at {options.output} is incomplete",
               file=sys.stderr)
-        return 1
+        return ExitStatus.ERROR
     print(f"bag_record: closed {options.output}: {sum(counts.values())} messages on "
           f"{len(counts)} topics", file=sys.stderr)
     return 0
@@ -384,11 +380,18 @@ def run(argv: Sequence[str], context: Any = None) -> int:
 
 def main(args: Sequence[str] | None = None) -> None:
     argv = list(sys.argv if args is None else args)
-    # Our own SIGINT/SIGTERM handlers drain the queues before closing the bag; rclpy's
-    # would shut the context down first and drop what is still queued.
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    # Our own stop handlers drain the queues before closing the bag; rclpy's would shut
+    # the context down first and drop what is still queued. Until they are installed,
+    # a stop signal only notes itself.
+    early = StopSignals()
+    early.install()
     try:
-        status = run(remove_ros_args(argv)[1:])
+        init_node_process(argv)
+    except ValueError as error:
+        print(f"bag_record: error: {error}", file=sys.stderr)
+        sys.exit(ExitStatus.REFUSED)
+    try:
+        status = run(remove_ros_args(argv)[1:], stop=early)
     finally:
         rclpy.try_shutdown()
     sys.exit(status)

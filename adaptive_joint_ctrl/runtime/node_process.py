@@ -10,7 +10,7 @@ import os
 import signal
 import sys
 import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 
 from rclpy.node import Node
 
@@ -25,12 +25,100 @@ TEAR_DOWN_LIMIT_S = 5.0
 TEAR_DOWN_ABANDONED = "tear-down abandoned"
 
 
+# Signals that end a node's spin cleanly: SIGINT (Ctrl-C, ros2 launch), SIGTERM (kill,
+# timeout(1), the bring-up's parent-death signal) and SIGHUP (a closed terminal).
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+# The DDS domain IDs Fast DDS can map to UDP ports (its default port mapping).
+MAX_DOMAIN_ID = 232
+
+
+class StopSignals:
+    """Notes the stop signals instead of raising: the spin loop polls ``requested``.
+
+    rclpy's own handlers shut the context down and then raise ``KeyboardInterrupt``
+    wherever the main thread is; a second SIGINT (``ros2 launch`` forwards one) then
+    landed inside the tear-down (``Service.destroy``) and the process died with -2.
+    Here every signal only sets the flag, so the tear-down runs to its end.
+    """
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+
+    @property
+    def requested(self) -> bool:
+        return self.signum is not None
+
+    def __call__(self, signum: int, _frame: object) -> None:
+        if self.signum is None:
+            self.signum = signum
+
+    def install(self) -> None:
+        for signum in STOP_SIGNALS:
+            signal.signal(signum, self)
+
+
+def domain_id_refusal(environ: Mapping[str, str] = os.environ) -> str:
+    """Why ``ROS_DOMAIN_ID`` cannot be used, or an empty string (unset means 0)."""
+    text = environ.get("ROS_DOMAIN_ID", "").strip()
+    if not text:
+        return ""
+    if not text.isdigit() or int(text) > MAX_DOMAIN_ID:
+        return (f"ROS_DOMAIN_ID={text!r} is not a DDS domain ID: use an integer from 0 to "
+                f"{MAX_DOMAIN_ID}")
+    return ""
+
+
+def params_file_problem(args: Sequence[str] | None) -> str:
+    """The first ``--params-file`` of ``args`` that is not readable YAML, in one line
+    (file, line and column of the error); empty if there is none."""
+    import yaml
+
+    argv = list(sys.argv if args is None else args)
+    files = [argv[i + 1] for i, arg in enumerate(argv[:-1]) if arg == "--params-file"]
+    for path in files:
+        try:
+            with open(path, encoding="utf-8") as stream:
+                yaml.safe_load(stream)
+        except OSError as error:
+            return f"params file {path}: {error.strerror}"
+        except yaml.YAMLError as error:
+            mark = getattr(error, "problem_mark", None)
+            where = f" line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+            problem = getattr(error, "problem", None) or str(error).splitlines()[0]
+            return f"params file {path}:{where}: YAML syntax error: {problem}"
+    return ""
+
+
+def init_node_process(args: Sequence[str] | None) -> None:
+    """``rclpy.init`` for a node's process, after the checks it would fail on with a
+    long trace: ``ROS_DOMAIN_ID`` and the params files.
+
+    Raises
+    ------
+    ValueError
+        With one line naming the variable, or the file and line.
+    """
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    refused = domain_id_refusal() or params_file_problem(args)
+    if refused:
+        raise ValueError(refused)
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as error:  # noqa: BLE001 - rcl's parse errors are RCLError
+        raise ValueError(f"rclpy.init refused the command line: "
+                         f"{str(error).splitlines()[0]}") from None
+
+
 def spin_node(build: Callable[[], Node], args: list[str] | None = None) -> int:
     """The body of every node's ``main``: init, build, spin, shut down in ``finally``.
 
     It declares ``realtime_priority`` on the node (``apply_realtime_priority``).
-    A node that refuses its configuration at start-up (``ValueError``) logs why and the
-    process exits with status 2; SIGINT and SIGTERM end the spin cleanly (status 0).
+    A node that refuses its configuration at start-up (``ValueError``: a parameter, the
+    params file, ``ROS_DOMAIN_ID``) logs why in one line and the process exits with
+    status 2; SIGINT, SIGTERM and SIGHUP end the spin cleanly (status 0), however many
+    arrive (``StopSignals``).
     It ends the process itself once the executor existed (see the comment there), so
     call it only as a process's entry point. A tear-down that hangs is abandoned after
     ``TEAR_DOWN_LIMIT_S`` with every thread's stack on stderr (``_bound_tear_down``);
@@ -40,7 +128,13 @@ def spin_node(build: Callable[[], Node], args: list[str] | None = None) -> int:
     import rclpy.experimental
     from rclpy.executors import ExternalShutdownException
 
-    rclpy.init(args=args)
+    stop = StopSignals()
+    stop.install()
+    try:
+        init_node_process(args)
+    except ValueError as error:
+        print(f"[FATAL] refused configuration: {error}", file=sys.stderr)
+        return 2
     # `kill -USR1 <pid>` prints every thread's stack: what a hung node is doing.
     faulthandler.register(signal.SIGUSR1, all_threads=True)
     node = None
@@ -58,19 +152,19 @@ def spin_node(build: Callable[[], Node], args: list[str] | None = None) -> int:
         executor.add_node(node)
         # EventsExecutor.spin() of rclpy 7.1.6 busy-waits without serving timers,
         # services or signals here; a spin_once loop does all three.
-        while rclpy.ok():
+        while rclpy.ok() and not stop.requested:
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ValueError as error:
-        rclpy.logging.get_logger("startup").fatal(f"refused configuration: {error}")
-        status = 2
+        if not stop.requested:
+            rclpy.logging.get_logger("startup").fatal(f"refused configuration: {error}")
+            status = 2
     except Exception:  # noqa: BLE001 - see below
-        if rclpy.ok():
+        if rclpy.ok() and not stop.requested:
             raise
-        # SIGINT or SIGTERM shut the context down in the middle of an rclpy call (the
-        # start-up's parameter declarations, or between the loop's check and its wait),
-        # which then fails on the invalid context: that is a clean stop.
+        # The context was shut down in the middle of an rclpy call, which then fails on
+        # the invalid context: that is a clean stop.
     finally:
         stopping.set()
         _tear_down(executor, node)

@@ -1,0 +1,239 @@
+"""Processes under signals: a node stopped by repeated signals, the bring-up stopped by
+SIGTERM or SIGKILL (no process left, the bag closed), and a killed recorder's bag
+reindexed. Real processes; every wait bounded."""
+
+from __future__ import annotations
+
+import os
+import select
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from adaptive_joint_ctrl.bringup.supervision import executable
+
+pytestmark = pytest.mark.skipif(executable("adaptive-joint-run") is None,
+                                reason="console scripts not installed")
+
+
+def wait_for_line(process: subprocess.Popen, text: str, timeout_s: float) -> str:
+    """Read the process's stderr until a line holds ``text``; the text read so far."""
+    seen = ""
+    deadline = time.monotonic() + timeout_s
+    while text not in seen and time.monotonic() < deadline:
+        ready, _, _ = select.select([process.stderr], [], [], 0.1)
+        if ready:
+            chunk = os.read(process.stderr.fileno(), 65536).decode(errors="replace")
+            if not chunk:
+                break
+            seen += chunk
+    return seen
+
+
+def group_members(pgid: int) -> list[int]:
+    """Pids of the live (not zombie) processes in process group ``pgid``."""
+    members = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if fields[0] != "Z" and int(fields[2]) == pgid:
+            members.append(int(entry.name))
+    return members
+
+
+def wait_group_empty(pgid: int, timeout_s: float) -> list[int]:
+    deadline = time.monotonic() + timeout_s
+    while (left := group_members(pgid)) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    return left
+
+
+def test_a_node_survives_repeated_sigint_in_its_tear_down(domain_id):
+    """ros2 launch forwards a second SIGINT: the tear-down must not die of it (it did,
+    with KeyboardInterrupt in Service.destroy and exit -2)."""
+    process = subprocess.Popen([executable("reference_generator")], stderr=subprocess.PIPE,
+                               stdout=subprocess.DEVNULL)
+    try:
+        seen = wait_for_line(process, "reference points", 30.0)
+        assert "reference points" in seen, seen
+        deadline = time.monotonic() + 10.0
+        while process.poll() is None and time.monotonic() < deadline:
+            process.send_signal(signal.SIGINT)
+            time.sleep(0.005)
+        process.wait(timeout=10.0)
+        err = seen + process.stderr.read().decode(errors="replace")
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+    assert process.returncode == 0, err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
+def test_a_node_stops_cleanly_on_sigterm_and_sighup(domain_id, sig):
+    process = subprocess.Popen([executable("reference_generator")], stderr=subprocess.PIPE,
+                               stdout=subprocess.DEVNULL)
+    try:
+        assert "reference points" in wait_for_line(process, "reference points", 30.0)
+        process.send_signal(sig)
+        process.wait(timeout=10.0)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+    assert process.returncode == 0, process.stderr.read().decode(errors="replace")
+
+
+def test_a_bad_domain_id_and_a_broken_params_file_are_one_line(domain_id, tmp_path,
+                                                               monkeypatch):
+    broken = tmp_path / "params.yaml"
+    broken.write_text("plant_sim:\n  ros__parameters:\n    duration: [1.0\n    x: 2\n")
+    done = subprocess.run([executable("plant_sim"), "--ros-args", "--params-file",
+                           str(broken)], capture_output=True, text=True, timeout=30)
+    assert done.returncode == 2
+    assert done.stderr.strip().count("\n") == 0, done.stderr
+    assert f"params file {broken}: line 4" in done.stderr
+    monkeypatch.setenv("ROS_DOMAIN_ID", "236")
+    for command in ([executable("joint_controller")], [executable("bag_record"), "-o",
+                                                       str(tmp_path / "bag")],
+                    [executable("adaptive-joint-run"), "sim1_p1", "--no-bag", "--out",
+                     str(tmp_path / "run")]):
+        done = subprocess.run(command, capture_output=True, text=True, timeout=30)
+        assert done.returncode == 2, (command, done.stderr)
+        assert "ROS_DOMAIN_ID='236'" in done.stderr, done.stderr
+        assert done.stderr.strip().count("\n") == 0, done.stderr
+        assert "Traceback" not in done.stderr
+
+
+def start_run(out: Path, *extra: str, duration: str = "8") -> subprocess.Popen:
+    """``adaptive-joint-run sim1_p1`` in its own process group (for the checks)."""
+    return subprocess.Popen(
+        [executable("adaptive-joint-run"), "sim1_p1", "--duration", duration, "--out",
+         str(out), *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        start_new_session=True)
+
+
+def recorded_states(path: Path) -> int:
+    """/joint_states messages in the chunks written so far to an MCAP file."""
+    from mcap.exceptions import McapError
+    from mcap.stream_reader import StreamReader
+
+    channels, count = set(), 0
+    with open(path, "rb") as stream:
+        try:
+            for record in StreamReader(stream).records:
+                if type(record).__name__ == "Channel" and record.topic == "/joint_states":
+                    channels.add(record.id)
+                elif type(record).__name__ == "Message" and record.channel_id in channels:
+                    count += 1
+        except (McapError, EOFError, ValueError):
+            pass
+    return count
+
+
+def wait_for_recording(bag: Path, timeout_s: float) -> bool:
+    """Until the bag's MCAP file holds a chunk with /joint_states: the plant steps."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        files = list(bag.glob("*.mcap"))
+        if files and recorded_states(files[0]):
+            return True
+        time.sleep(0.2)
+    return False
+
+
+def read_with_mcap_index(path: Path) -> int:
+    """Messages of an MCAP file through mcap's indexed reader (it needs the summary)."""
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as stream:
+        reader = make_reader(stream, validate_crcs=True)
+        assert reader.get_summary() is not None
+        return sum(1 for _ in reader.iter_messages())
+
+
+def test_sigterm_stops_every_process_and_closes_the_bag(domain_id, tmp_path):
+    from adaptive_joint_ctrl.bags.bag_io import list_topics
+
+    out = tmp_path / "run"
+    run = start_run(out)
+    try:
+        assert wait_for_recording(out / "bag", 60.0)
+        run.send_signal(signal.SIGTERM)
+        _, err = run.communicate(timeout=60)
+    finally:
+        if run.poll() is None:
+            os.killpg(run.pid, signal.SIGKILL)
+            run.wait()
+    assert run.returncode == 128 + signal.SIGTERM, err
+    assert "stopped by SIGTERM" in err.decode()
+    assert wait_group_empty(run.pid, 15.0) == []
+    topics = {t.name: t.count for t in list_topics(out / "bag")}
+    assert topics["/joint_states"] > 0
+    assert read_with_mcap_index(next((out / "bag").glob("*.mcap"))) == sum(topics.values())
+
+
+def test_sigkill_of_the_bring_up_takes_its_children_along(domain_id, tmp_path):
+    from adaptive_joint_ctrl.bags.bag_io import list_topics
+
+    out = tmp_path / "run"
+    run = start_run(out)
+    try:
+        assert wait_for_recording(out / "bag", 60.0)
+        run.kill()
+        run.wait(timeout=10)
+        # The children got SIGTERM from the kernel and stop as on SIGINT.
+        assert wait_group_empty(run.pid, 20.0) == []
+    finally:
+        for pid in group_members(run.pid):
+            os.kill(pid, signal.SIGKILL)
+    # The recorder had the chance to close its bag.
+    assert {t.name for t in list_topics(out / "bag")} >= {"/joint_states", "/clock"}
+
+
+def test_a_killed_recorder_fails_the_run_and_its_bag_is_reindexed(domain_id, tmp_path):
+    from adaptive_joint_ctrl.bags.bag_io import list_topics
+    from adaptive_joint_ctrl.output.exit_status import ExitStatus
+
+    out = tmp_path / "run"
+    run = start_run(out)
+    try:
+        assert wait_for_recording(out / "bag", 60.0)
+        recorder = [pid for pid in group_members(run.pid)
+                    if b"bag_record" in Path(f"/proc/{pid}/cmdline").read_bytes()]
+        assert len(recorder) == 1
+        os.kill(recorder[0], signal.SIGKILL)
+        _, err = run.communicate(timeout=60)
+    finally:
+        if run.poll() is None:
+            os.killpg(run.pid, signal.SIGKILL)
+            run.wait()
+    assert run.returncode == ExitStatus.NODE_FAILED, err
+    assert "bag_record" in err.decode()
+    assert wait_group_empty(run.pid, 15.0) == []
+    bag = out / "bag"
+    assert not (bag / "metadata.yaml").exists()
+    done = subprocess.run([executable("bag_reindex"), str(bag)], capture_output=True,
+                          text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    recovered = int(done.stdout.split("recovered ")[1].split()[0])
+    topics = {t.name: t.count for t in list_topics(bag)}
+    assert recovered == sum(topics.values()) > 1000
+    assert read_with_mcap_index(next(bag.glob("*.mcap"))) == recovered
+    # Once indexed, a second reindex has nothing to do.
+    again = subprocess.run([executable("bag_reindex"), str(bag)], capture_output=True,
+                           text=True, timeout=60)
+    assert again.returncode == 0 and "already" in again.stdout + again.stderr
+
+
+if __name__ == "__main__":
+    sys.exit(pytest.main([__file__, "-x", "-q"]))
