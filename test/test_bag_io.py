@@ -20,6 +20,7 @@ from adaptive_joint_ctrl.bags.bag_io import (
 )
 from adaptive_joint_ctrl.core.scenario import load_scenario
 from adaptive_joint_ctrl.core.simulation import SimulationResult, simulate
+from adaptive_joint_ctrl.output.exit_status import ExitStatus
 from adaptive_joint_ctrl.output.run_files import metrics_dict
 from adaptive_joint_ctrl.tools import bag_analyze
 
@@ -186,12 +187,14 @@ def test_bag_analyze_writes_the_offline_outputs_and_gains(offline: SimulationRes
 
 def test_bag_analyze_reports_bad_bags_without_traceback(run_bag: Path, tmp_path: Path,
                                                         capsys: pytest.CaptureFixture) -> None:
-    assert bag_analyze.main([str(tmp_path / "missing"), "--out", str(tmp_path / "o")]) == 2
+    missing = tmp_path / "missing"
+    assert bag_analyze.main([str(missing), "--out", str(tmp_path / "o")]) == ExitStatus.BAD_BAG
     err = capsys.readouterr().err
     assert err.startswith("bag_analyze: error: no bag at") and "Traceback" not in err
     truncated = tmp_path / "truncated"
     shutil.copytree(run_bag, truncated)
     data = (truncated / "sim4.mcap").read_bytes()
     (truncated / "sim4.mcap").write_bytes(data[: len(data) // 3])
-    assert bag_analyze.main([str(truncated), "--out", str(tmp_path / "o2")]) == 2
+    status = bag_analyze.main([str(truncated), "--out", str(tmp_path / "o2")])
+    assert status == ExitStatus.BAD_BAG
     assert "bag_analyze: error:" in capsys.readouterr().err

@@ -10,6 +10,7 @@ remapping and ``/clock``.
 from __future__ import annotations
 
 import os
+import shutil
 from pathlib import Path
 from typing import Any
 
@@ -43,6 +44,7 @@ from adaptive_joint_ctrl.nodes.bag_replay import (
     parse_reply_pairs,
     release_time_s,
 )
+from adaptive_joint_ctrl.output.exit_status import ExitStatus
 from adaptive_joint_ctrl.output.run_files import metrics_dict
 from adaptive_joint_ctrl.testing import (
     isolate_environment,
@@ -274,9 +276,59 @@ def test_executables_report_bad_bags_without_traceback(tmp_path: Path) -> None:
         done = subprocess.run([sys.executable, "-m", f"adaptive_joint_ctrl.{module}",
                                str(tmp_path / "missing"), *extra], capture_output=True,
                               text=True, timeout=60)
-        assert done.returncode == 2, done.stderr
+        assert done.returncode == ExitStatus.BAD_BAG, done.stderr
         assert f"{module.split('.')[1]}: error: no bag at" in done.stderr
         assert "Traceback" not in done.stderr
+
+
+def flip_one_bit_in_joint_states(bag: Path, target: Path) -> Path:
+    """A copy of ``bag`` with one bit flipped in the 100th ``/joint_states`` payload (the
+    exponent of its last effort value)."""
+    from mcap.reader import make_reader
+
+    shutil.copytree(bag, target)
+    mcap_file = next(target.glob("*.mcap"))
+    with open(mcap_file, "rb") as stream:
+        messages = make_reader(stream).iter_messages(topics=["/joint_states"])
+        payload = next(m for i, (_, _, m) in enumerate(messages) if i == 99).data
+    data = bytearray(mcap_file.read_bytes())
+    offset = data.find(payload)
+    assert offset > 0 and data.find(payload, offset + 1) < 0
+    data[offset + len(payload) - 1] ^= 0x40
+    mcap_file.write_bytes(bytes(data))
+    return target
+
+
+def test_one_flipped_bit_is_a_clear_error_in_every_reader(lockstep_bag: Path,
+                                                         tmp_path: Path) -> None:
+    """It made bag_analyze report a wrong table and exit 0 while chunks had CRC 0."""
+    import subprocess
+    import sys
+
+    from mcap.reader import make_reader
+
+    corrupt = flip_one_bit_in_joint_states(lockstep_bag, tmp_path / "corrupt")
+    with pytest.raises(BagError, match="checksum"):
+        load_recording(corrupt)
+    with pytest.raises(BagError, match="checksum"):
+        read_messages(corrupt, ["/joint_states"])
+    with open(next(corrupt.glob("*.mcap")), "rb") as stream, pytest.raises(Exception,
+                                                                         match="crc"):
+        list(make_reader(stream, validate_crcs=True).iter_messages())
+    out = tmp_path / "analysis"
+    commands = {
+        "bag_analyze": ["-m", "adaptive_joint_ctrl.tools.bag_analyze", str(corrupt),
+                        "--out", str(out)],
+        "bag_replay": ["-m", "adaptive_joint_ctrl.nodes.bag_replay", str(corrupt), "--fast",
+                       "--await-reply", "/shoulder/joint_state:/shoulder/effort"],
+    }
+    for name, arguments in commands.items():
+        done = subprocess.run([sys.executable, *arguments], capture_output=True, text=True,
+                              timeout=60)
+        assert done.returncode == ExitStatus.BAD_BAG, (name, done.stderr)
+        assert f"{name}: error: bag {corrupt} is truncated or corrupt" in done.stderr
+        assert "checksum" in done.stderr and "Traceback" not in done.stderr
+    assert not (out / "metrics.json").exists()
 
 
 def test_bag_analyze_on_the_lockstep_bag_matches_offline_metrics(lockstep_bag: Path,

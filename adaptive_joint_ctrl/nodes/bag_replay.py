@@ -25,6 +25,7 @@ future that completes when the last message is out.
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -43,6 +44,8 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 
 from adaptive_joint_ctrl.bags.bag_io import CLOCK_TYPE, BagError, open_bag
 from adaptive_joint_ctrl.nodes.bag_record import message_class
+from adaptive_joint_ctrl.output.exit_status import ExitStatus, signal_status
+from adaptive_joint_ctrl.runtime.node_process import StopSignals, init_node_process
 
 TICK_S = 0.001
 # In --fast mode: messages per timer tick, so that other nodes in the same executor get
@@ -386,8 +389,14 @@ def split_ros_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:
 def main(args: Sequence[str] | None = None) -> None:
     argv = list(sys.argv if args is None else args)
     own, ros = split_ros_args(argv[1:])
-    rclpy.init(args=argv[:1] + ros)
-    status = 0
+    try:
+        init_node_process(argv[:1] + ros)
+    except ValueError as error:
+        print(f"bag_replay: error: {error}", file=sys.stderr)
+        sys.exit(ExitStatus.REFUSED)
+    stop = StopSignals()
+    stop.install()
+    status = ExitStatus.OK
     player = None
     try:
         options = build_parser().parse_args(own)
@@ -402,8 +411,10 @@ def main(args: Sequence[str] | None = None) -> None:
         executor.add_node(player)
         # Short slices, not spin_until_future_complete(done): in this rclpy the
         # EventsExecutor's version without a timeout spins without ever returning.
-        while not player.done.done():
+        while not player.done.done() and not stop.requested:
             executor.spin_once(timeout_sec=0.1)
+        if stop.requested:
+            raise KeyboardInterrupt
         unacknowledged = player.wait_for_readers(ACK_TIMEOUT_S)
         if unacknowledged:
             print(f"bag_replay: readers of {unacknowledged} did not acknowledge every "
@@ -411,11 +422,14 @@ def main(args: Sequence[str] | None = None) -> None:
         print(f"bag_replay: published {player.published} messages"
               + (f", {player.missed_replies} replies missed" if player.missed_replies else ""),
               file=sys.stderr)
+        if unacknowledged or player.missed_replies:
+            # A regression replay that lost replies compares incomplete efforts.
+            status = ExitStatus.SAMPLES_MISSING
     except BagError as exc:
         print(f"bag_replay: error: {exc}", file=sys.stderr)
-        status = 2
+        status = ExitStatus.BAD_BAG
     except (KeyboardInterrupt, ExternalShutdownException):
-        status = 130
+        status = signal_status(stop.signum or signal.SIGINT)
     finally:
         if player is not None:
             player.destroy_node()

@@ -3,8 +3,11 @@
 Writes ``timeseries.csv``, ``metrics.json`` and ``figure.png`` (through
 ``adaptive_joint_ctrl.output.run_files.write_run_outputs``, as the offline runner does)
 and ``gains.png``, the adaptive gains over time from ``/<joint>/controller_state``. No
-ROS install is needed (rosbags). A bag that is missing topics, truncated or corrupt gives
-one line on stderr and exit status 2, never a traceback.
+ROS install is needed (rosbags). A bag that is missing topics, truncated or corrupt (a
+chunk whose CRC does not match: one flipped bit) gives one line on stderr and exit status
+8, never a traceback and never a metrics table. A run that diverged where its scenario
+(from the bag's metadata or ``--scenario``) does not expect it exits with status 5; the
+last line says which (``adaptive_joint_ctrl.output.exit_status``).
 """
 
 from __future__ import annotations
@@ -17,14 +20,18 @@ from pathlib import Path
 import numpy as np
 
 from adaptive_joint_ctrl.bags.bag_io import BagError, read_run
+from adaptive_joint_ctrl.core.scenario import load_scenario
 from adaptive_joint_ctrl.core.simulation import SimulationResult
+from adaptive_joint_ctrl.output.exit_status import ExitStatus, RunFacts, judge_run
 
 GAINS_FILE = "gains.png"
 
 
 def analyze(bag: Path, out_dir: Path, scenario: str | None = None,
-            settle_tolerance_rad: float | None = None) -> dict[str, Path]:
-    """Read ``bag`` and write the run's outputs into ``out_dir``; return their paths.
+            settle_tolerance_rad: float | None = None
+            ) -> tuple[dict[str, Path], SimulationResult]:
+    """Read ``bag`` and write the run's outputs into ``out_dir``; return their paths and
+    the run.
 
     Raises
     ------
@@ -38,7 +45,15 @@ def analyze(bag: Path, out_dir: Path, scenario: str | None = None,
     paths = write_run_outputs(result, out_dir, settle_tolerance_rad)
     if has_gains(result):
         paths["gains"] = plot_gains(result, Path(out_dir) / GAINS_FILE)
-    return paths
+    return paths, result
+
+
+def expects_divergence(scenario_name: str) -> bool:
+    """Whether the known scenario ``scenario_name`` declares ``expect_divergence``."""
+    try:
+        return bool(load_scenario(scenario_name).expect_divergence)
+    except (FileNotFoundError, ValueError):
+        return False
 
 
 def has_gains(result: SimulationResult) -> bool:
@@ -60,15 +75,20 @@ def build_parser() -> argparse.ArgumentParser:
 def main(args: Sequence[str] | None = None) -> int:
     options = build_parser().parse_args(args)
     try:
-        paths = analyze(options.bag, options.out, options.scenario, options.settle_tolerance)
+        paths, result = analyze(options.bag, options.out, options.scenario,
+                                options.settle_tolerance)
     except BagError as exc:
         print(f"bag_analyze: error: {exc}", file=sys.stderr)
-        return 2
+        return ExitStatus.BAD_BAG
     if "gains" not in paths:
         print("bag_analyze: no /<joint>/controller_state in the bag: no gains figure",
               file=sys.stderr)
     print("bag_analyze: wrote " + ", ".join(str(p) for p in paths.values()))
-    return 0
+    verdict = judge_run(RunFacts(diverged_at_s=result.diverged_at_s,
+                                 expect_divergence=expects_divergence(result.scenario),
+                                 n_steps=len(result.t)))
+    print(verdict.summary())
+    return verdict.status
 
 
 if __name__ == "__main__":
