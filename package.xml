@@ -26,9 +26,11 @@
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-jsonschema</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <!-- rosbags comes from PyPI: `pip install rosbags==0.11.9` where rosdep lacks the key. -->
   <exec_depend>python3-rosbags-pip</exec_depend>
+  <!-- mcap (the bags' MCAP writer, with CRCs) comes from PyPI: `pip install mcap==1.6.0`. -->
   <!-- Pinocchio, for the six-joint PUMA 560: ros-jazzy-pinocchio from apt, or `pip install pin`. -->
   <exec_depend>pinocchio</exec_depend>
 

@@ -87,7 +87,7 @@ def test_registry_and_parameters() -> None:
         joint_gains_from_params({"kp": 1.0})
     with pytest.raises(ValueError, match="natural_frequency"):
         JointGains(natural_frequency=0.0)
-    with pytest.raises(ValueError, match="unknown computed_torque parameters"):
+    with pytest.raises(ValueError, match="controller.joints.shoulder: unknown key 'p2'"):
         load_scenario("sim1_p1", {"controller": {"type": "computed_torque",
                                                  "joints": {"shoulder": {"p2": 1.0}}}})
 

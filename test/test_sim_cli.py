@@ -146,10 +146,12 @@ def test_override_reaches_the_run(tmp_path):
 
 @pytest.mark.parametrize("argv, message", [
     (["no_such_scenario"], "no scenario 'no_such_scenario'"),
-    (["sim1_p1", "--set", "timing.control_period=0.1"], "control_period"),
+    (["sim1_p1", "--set", "timing.control_period=0.1"],
+     "timing: unknown key 'control_period' (did you mean 'control_period_s'?)"),
     (["sim1_p1", "--set", "timingduration"], "expected KEY.PATH=VALUE"),
     (["sim1_p1", "--set", "bogus.key=1"], "unknown top-level key 'bogus'"),
-    (["sim1_p1", "--set", "timing.control_period_s=-1"], "control_period_s must be > 0"),
+    (["sim1_p1", "--set", "timing.control_period_s=-1"],
+     "timing.control_period_s: -1 is less than the minimum"),
     (["sim1_p1", "--set", "controller.joints.shoulder.p9=1"], "p9"),
     (["sim1_p1", "--set", "disturbances.3.t_s=1"], "not an index"),
     (["sim4_all", "--set", "timing.duration_s=1.0"], "falls outside"),

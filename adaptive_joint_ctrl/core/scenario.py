@@ -7,6 +7,8 @@ All values are SI units and radians. See ``config/scenarios/*.yaml`` and docs/sc
 from __future__ import annotations
 
 import copy
+import dataclasses
+import difflib
 import math
 import sys
 from collections.abc import Mapping
@@ -24,6 +26,7 @@ from adaptive_joint_ctrl.core.controllers import (
 )
 from adaptive_joint_ctrl.core.law import inertia_estimate_from_params
 from adaptive_joint_ctrl.core.reference import CycloidReference
+from adaptive_joint_ctrl.core.scenario_schema import validate_scenario
 from plant_sim.disturbances import (
     Disturbance,
     DisturbanceSchedule,
@@ -33,6 +36,9 @@ from plant_sim.model import ArmModel, PlantConditions
 from plant_sim.models import DEFAULT_MODEL, NO_OFFSET, build_arm_model
 
 PACKAGE_NAME = "adaptive_joint_ctrl"
+# The longest run in control steps: 1000 s at 1 ms. The offline result holds 13 columns
+# per joint and step, and the reference generator one horizon point per step.
+MAX_STEPS = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -50,7 +56,12 @@ class Timing:
             raise ValueError(f"plant_substeps must be an integer >= 1, got "
                              f"{self.plant_substeps!r}")
         if not (math.isfinite(self.duration_s) and self.duration_s >= self.control_period_s):
-            raise ValueError(f"duration_s must be >= one control period, got {self.duration_s}")
+            raise ValueError(f"timing.duration_s must be >= one control period, got "
+                             f"{self.duration_s}")
+        if self.n_steps > MAX_STEPS:
+            raise ValueError(f"timing: duration_s / control_period_s is {self.n_steps} "
+                             f"steps, more than the {MAX_STEPS} a run may take (its time "
+                             "series and reference are held in memory)")
 
     @property
     def n_steps(self) -> int:
@@ -171,9 +182,23 @@ def _effort_limits(plant: Mapping[str, Any], names: tuple[str, ...]) -> tuple[fl
     return tuple(out)
 
 
-def scenario_from_dict(raw: Mapping[str, Any]) -> Scenario:
-    """Parse and validate a scenario mapping; errors name the offending key."""
-    plant = raw.get("plant", {})
+def _timing_from_dict(values: Mapping[str, Any]) -> Timing:
+    # Keys of the schema that this Timing does not take yet are left to it.
+    known = {f.name for f in dataclasses.fields(Timing)}
+    return Timing(**{k: v for k, v in values.items() if k in known})
+
+
+def scenario_from_dict(raw: Mapping[str, Any], source: str = "") -> Scenario:
+    """Parse and validate a scenario mapping; errors name the offending key.
+
+    Raises
+    ------
+    ValueError
+        One line naming the key (``ScenarioError`` from the schema, docs/scenarios.md;
+        ``source``, a file, prefixes it) or the inconsistent values.
+    """
+    validate_scenario(raw, source)
+    plant = raw.get("plant") or {}
     model = _model_from_dict(plant)
     names = model.joint_names
     reference = raw["reference"]
@@ -189,7 +214,7 @@ def scenario_from_dict(raw: Mapping[str, Any]) -> Scenario:
         for n in names)
     controller = raw["controller"]
     ctrl_joints = controller.get("joints", {})
-    timing = Timing(**raw.get("timing", {}))
+    timing = _timing_from_dict(raw["timing"])
     scenario = Scenario(
         name=str(raw["name"]),
         description=str(raw.get("description", "")).strip(),
@@ -238,7 +263,10 @@ def scenario_path(name_or_path: str) -> Path:
         path = directory / f"{name_or_path}.yaml"
         if path.is_file():
             return path
-    raise FileNotFoundError(f"no scenario {name_or_path!r}; known: {list_scenarios()}")
+    known = list_scenarios()
+    near = difflib.get_close_matches(name_or_path, known, n=1)
+    hint = f" (did you mean {near[0]!r}?)" if near else ""
+    raise FileNotFoundError(f"no scenario {name_or_path!r}{hint}; known: {known}")
 
 
 def list_scenarios() -> list[str]:
@@ -253,8 +281,14 @@ def load_scenario(name_or_path: str, overrides: Mapping[str, Any] | None = None)
     """Load a scenario by name or path, with optional dotted-path overrides."""
     path = scenario_path(name_or_path)
     with open(path, encoding="utf-8") as stream:
-        raw = yaml.safe_load(stream)
+        try:
+            raw = yaml.safe_load(stream)
+        except yaml.YAMLError as error:
+            mark = getattr(error, "problem_mark", None)
+            where = f" line {mark.line + 1}, column {mark.column + 1}:" if mark else ""
+            problem = getattr(error, "problem", None) or "not YAML"
+            raise ValueError(f"{path}:{where} YAML syntax error: {problem}") from None
     if not isinstance(raw, Mapping):
         raise ValueError(f"{path}: a scenario file must hold a mapping")
-    scenario = scenario_from_dict(raw)
+    scenario = scenario_from_dict(raw, str(path))
     return scenario.with_overrides(overrides) if overrides else scenario
