@@ -38,6 +38,12 @@ class ExitStatus(IntEnum):
     """A bag is unreadable, corrupt (a checksum mismatch), or not the bag of a run."""
 
 
+def combined(first: int, second: int) -> int:
+    """The status of two outcomes: the first failure in ``ExitStatus`` order."""
+    failures = [s for s in (first, second) if s != ExitStatus.OK]
+    return min(failures) if failures else ExitStatus.OK
+
+
 def signal_status(signum: int) -> int:
     """The shell's status of a command stopped by ``signum``: 128 + N (SIGINT 130,
     SIGTERM 143, SIGHUP 129)."""

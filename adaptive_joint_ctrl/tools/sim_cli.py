@@ -13,9 +13,12 @@ One scenario writes ``timeseries.csv``, ``metrics.json`` and ``figure.png`` into
 (see ``adaptive_joint_ctrl.output.run_files``); several write each into ``DIR/<name>/``
 and a Markdown table of all metrics into ``DIR/metrics.md``. ``--set`` takes dotted paths
 into the scenario file, with YAML values (``--set plant.effort_limits.shoulder=186.4``).
-Progress goes to stderr when it is a terminal, unless ``--quiet``. Exit status: 0 when
-every run completed (a diverged run still completes: its metrics say when), 2 on bad
-input (unknown scenario, bad override), 1 when a run failed.
+Progress goes to stderr when it is a terminal, unless ``--quiet``. Exit status
+(``adaptive_joint_ctrl.output.exit_status``, the README's table): 0 when every run did
+what its scenario says (a divergence the scenario expects included), 5 when one diverged
+unexpectedly (or stayed stable where the unchanged file expects divergence), 2 on bad
+input (unknown scenario, bad override), 1 when a run failed; with several runs, the
+first of these in the table's order.
 """
 
 from __future__ import annotations
@@ -38,6 +41,7 @@ from adaptive_joint_ctrl.core.scenario import (
     scenario_from_dict,
 )
 from adaptive_joint_ctrl.core.simulation import SimulationResult, simulate
+from adaptive_joint_ctrl.output.exit_status import ExitStatus, RunFacts, combined, judge_run
 from adaptive_joint_ctrl.output.run_files import (
     format_value,
     metrics_dict,
@@ -49,7 +53,7 @@ from adaptive_joint_ctrl.output.run_files import (
 SCENARIO_KEYS = ("name", "description", "thesis_figure", "expect_divergence", "plant",
                  "reference", "controller", "disturbances", "timing")
 
-EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_INPUT = ExitStatus.OK, ExitStatus.ERROR, ExitStatus.REFUSED
 
 
 class UsageError(Exception):
@@ -213,10 +217,14 @@ def _run(args: argparse.Namespace) -> int:
             _, metrics = run_one(scenario, out_dir, show_progress, args.settle_tolerance)
         except (ValueError, OSError) as exc:
             print(f"adaptive-joint-sim: {scenario.name} failed: {exc}", file=sys.stderr)
-            status = EXIT_RUN_FAILED
+            status = combined(status, EXIT_RUN_FAILED)
             continue
         collected.append(metrics)
         print(summary_line(scenario, metrics, overridden=bool(overrides)))
+        verdict = judge_run(RunFacts(diverged_at_s=metrics["diverged_at_s"],
+                                     expect_divergence=bool(scenario.expect_divergence),
+                                     overridden=bool(overrides)))
+        status = combined(status, verdict.status)
     if not single:
         table = args.out / "metrics.md"
         table.parent.mkdir(parents=True, exist_ok=True)

@@ -1,6 +1,7 @@
-"""Processes under signals: a node stopped by repeated signals, the bring-up stopped by
-SIGTERM or SIGKILL (no process left, the bag closed), and a killed recorder's bag
-reindexed. Real processes; every wait bounded."""
+"""Processes under signals and faults: a node stopped by repeated signals, the bring-up
+stopped by SIGTERM or SIGKILL (no process left, the bag closed), a killed recorder (its
+bag reindexed), an unexpected divergence and a safe action in lockstep, each with its
+exit status. Real processes; every wait bounded."""
 
 from __future__ import annotations
 
@@ -13,8 +14,11 @@ import time
 from pathlib import Path
 
 import pytest
+import yaml
 
 from adaptive_joint_ctrl.bringup.supervision import executable
+from adaptive_joint_ctrl.core.scenario import scenario_path
+from adaptive_joint_ctrl.output.exit_status import ExitStatus
 
 pytestmark = pytest.mark.skipif(executable("adaptive-joint-run") is None,
                                 reason="console scripts not installed")
@@ -202,7 +206,6 @@ def test_sigkill_of_the_bring_up_takes_its_children_along(domain_id, tmp_path):
 
 def test_a_killed_recorder_fails_the_run_and_its_bag_is_reindexed(domain_id, tmp_path):
     from adaptive_joint_ctrl.bags.bag_io import list_topics
-    from adaptive_joint_ctrl.output.exit_status import ExitStatus
 
     out = tmp_path / "run"
     run = start_run(out)
@@ -233,6 +236,45 @@ def test_a_killed_recorder_fails_the_run_and_its_bag_is_reindexed(domain_id, tmp
     again = subprocess.run([executable("bag_reindex"), str(bag)], capture_output=True,
                            text=True, timeout=60)
     assert again.returncode == 0 and "already" in again.stdout + again.stderr
+
+
+def test_an_unexpected_divergence_exits_5(domain_id, tmp_path: Path):
+    raw = yaml.safe_load(scenario_path("sim1_p1").read_text())
+    raw["timing"].update(control_period_s=0.01, duration_s=0.5)
+    coarse = tmp_path / "sim1_p1_coarse.yaml"
+    coarse.write_text(yaml.safe_dump(raw))
+    done = subprocess.run([executable("adaptive-joint-run"), str(coarse), "--no-bag",
+                           "--out", str(tmp_path / "out")], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == ExitStatus.DIVERGED, done.stdout + done.stderr
+    assert "run: FAILED (exit status 5 DIVERGED): DIVERGED at 0.07 s" in done.stdout
+    assert (tmp_path / "out" / "metrics.json").exists()
+
+
+def test_a_safe_action_in_lockstep_exits_6(domain_id, tmp_path: Path):
+    out = tmp_path / "run"
+    run = start_run(out, duration="1.5")
+    try:
+        assert wait_for_recording(out / "bag", 60.0)
+        controller = [pid for pid in group_members(run.pid) if b"__node:=shoulder_controller"
+                      in Path(f"/proc/{pid}/cmdline").read_bytes()]
+        assert len(controller) == 1
+        os.kill(controller[0], signal.SIGSTOP)
+        try:
+            log = out / "logs" / "plant_sim.log"
+            deadline = time.monotonic() + 20.0
+            while "within effort_timeout" not in log.read_text() and \
+                    time.monotonic() < deadline:
+                time.sleep(0.1)
+        finally:
+            os.kill(controller[0], signal.SIGCONT)
+        stdout, stderr = run.communicate(timeout=120)
+    finally:
+        if run.poll() is None:
+            os.killpg(run.pid, signal.SIGKILL)
+            run.wait()
+    assert run.returncode == ExitStatus.SAFE_ACTION, stdout.decode() + stderr.decode()
+    assert "the plant applied its safe action" in stdout.decode()
 
 
 if __name__ == "__main__":
