@@ -20,6 +20,9 @@ from plant_sim.model import PlantConditions
 # that events at multiples of the control period land on the intended step despite
 # floating-point time (k * dt).
 TIME_EPS = 1e-9
+# The most draws a random torque may hold (per joint): its window over hold_s. The draws
+# are made at once, so a tiny hold_s over a long window would take the memory.
+MAX_RANDOM_DRAWS = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -86,6 +89,10 @@ def _validate(event: Disturbance) -> None:
             raise ValueError(f"random torque hold_s must be > 0, got {event.hold_s}")
         if not event.amplitude >= 0.0:
             raise ValueError(f"random torque amplitude must be >= 0, got {event.amplitude}")
+        draws = (event.t_end_s - event.t_start_s) / event.hold_s
+        if not draws <= MAX_RANDOM_DRAWS:
+            raise ValueError(f"random torque window / hold_s is {draws:.3g} draws, more "
+                             f"than {MAX_RANDOM_DRAWS}")
         if event.distribution not in ("uniform", "normal"):
             raise ValueError(
                 f"random torque distribution must be 'uniform' or 'normal', "

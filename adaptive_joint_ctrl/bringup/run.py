@@ -32,6 +32,7 @@ from adaptive_joint_ctrl.bringup.supervision import (
 )
 from adaptive_joint_ctrl.core.scenario import Scenario
 from adaptive_joint_ctrl.core.simulation import SimulationResult
+from adaptive_joint_ctrl.interface.parameters import reference_points_refusal
 from adaptive_joint_ctrl.interface.params_files import write_params_file
 from adaptive_joint_ctrl.nodes.bag_record import MATCHED_LINE
 from adaptive_joint_ctrl.nodes.bag_record import NODE_NAME as RECORDER_NODE
@@ -120,6 +121,10 @@ class BringUp:
         self.log = log
         if realtime_priority and timing_mode != "realtime":
             raise ValueError(LOCKSTEP_PRIORITY_REFUSAL)
+        too_long = reference_points_refusal(scenario.timing.duration_s,
+                                            scenario.timing.control_period_s)
+        if too_long:
+            raise ValueError(f"scenario {scenario.name}: {too_long}")
         if not 0 <= realtime_priority <= scheduling.MAX_PRIORITY:
             raise ValueError(f"--realtime-priority must be 0 to {scheduling.MAX_PRIORITY}")
         self.realtime_priority = realtime_priority

@@ -10,6 +10,7 @@ the same specs. The law's parameters come from the core's ``ParameterSpec`` list
 
 from __future__ import annotations
 
+import array
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -20,6 +21,20 @@ from adaptive_joint_ctrl.core.params import ParameterSpec
 
 PLANT_NODE = "plant_sim"
 REFERENCE_NODE = "reference_generator"
+# The longest horizon the reference generator builds and publishes in one message, in
+# points (100 s at 1 ms): 100 000 points took 1.7 s, 106 MB of the node's memory and a
+# 6.4 MB message per joint. Until the rolling horizon (issue 15), a duration /
+# control_period beyond it is refused, not served.
+MAX_REFERENCE_POINTS = 100_000
+
+
+def reference_points_refusal(duration_s: float, period_s: float) -> str:
+    """Why a horizon of ``duration_s`` at ``period_s`` is refused, or an empty string."""
+    points = int(round(duration_s / period_s)) + 1
+    if points > MAX_REFERENCE_POINTS:
+        return (f"duration / control_period = {points} horizon points, more than the "
+                f"{MAX_REFERENCE_POINTS} the reference generator serves")
+    return ""
 
 
 def controller_node_name(joint: str) -> str:
@@ -70,7 +85,8 @@ def refusal(param: RosParam, value: Any) -> str:
             return f"must be one of {list(param.choices)}, got {value!r}"
         return ""
     if isinstance(default, list):
-        items = list(value) if isinstance(value, (list, tuple)) else None
+        # rclpy hands a set_parameters callback a double array as an array.array.
+        items = list(value) if isinstance(value, (list, tuple, array.array)) else None
         if items is None:
             return f"must be a list, got {value!r}"
         if default and isinstance(default[0], float) and not all(

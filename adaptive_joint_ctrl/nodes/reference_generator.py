@@ -24,7 +24,12 @@ from rclpy.node import Node
 from adaptive_joint_ctrl.core.reference import CycloidReference, ReferenceSample
 from adaptive_joint_ctrl.interface import conversions
 from adaptive_joint_ctrl.interface.conversions import JointTrajectory
-from adaptive_joint_ctrl.interface.parameters import RosParam, refusal
+from adaptive_joint_ctrl.interface.parameters import (
+    MAX_REFERENCE_POINTS,
+    RosParam,
+    reference_points_refusal,
+    refusal,
+)
 from adaptive_joint_ctrl.interface.topics import reference_qos
 from adaptive_joint_ctrl.runtime.diagnostics import NodeDiagnostics
 from adaptive_joint_ctrl.runtime.node_process import spin_node
@@ -48,7 +53,8 @@ def base_params() -> tuple[RosParam, ...]:
         RosParam("source", "cycloid", "where the reference comes from", choices=SOURCES,
                  read_only=True),
         RosParam("control_period", 0.001, "spacing of the horizon points, s", 1e-6, 10.0),
-        RosParam("duration", 3.0, "horizon length from t = 0, s", 0.0, 1e6),
+        RosParam("duration", 3.0, "horizon length from t = 0, s; at most "
+                 f"{MAX_REFERENCE_POINTS} points (duration / control_period)", 0.0, 1e6),
         RosParam("cycloid.period", 1.0, "cycloid motion time p, s", 1e-6, 1e6),
         RosParam("cycloid.t0", 0.0, "cycloid start time, s", -1e6, 1e6),
         RosParam("bag.path", "", "bag to take the reference from (source = bag)",
@@ -88,6 +94,9 @@ class ReferenceGeneratorNode(Node):
         self.joints = tuple(values["joints"])
         self._params.update({p.name: p for p in joint_params(self.joints)})
         values.update(declare(self, joint_params(self.joints)))
+        too_long = reference_points_refusal(values["duration"], values["control_period"])
+        if too_long:
+            raise ValueError(too_long)
         self._values = values
         self.diagnostics = NodeDiagnostics(self, (), ("publications",))
         self._pubs = {j: self.create_publisher(JointTrajectory, f"/{j}/reference",
@@ -132,6 +141,9 @@ class ReferenceGeneratorNode(Node):
             if reason:
                 return SetParametersResult(successful=False, reason=f"{param.name}: {reason}")
             values[param.name] = param.value
+        too_long = reference_points_refusal(values["duration"], values["control_period"])
+        if too_long:
+            return SetParametersResult(successful=False, reason=too_long)
         try:
             sources = self._build_sources(values)
         except ValueError as error:
