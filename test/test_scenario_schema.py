@@ -103,3 +103,33 @@ def test_adaptive_joint_run_refuses_a_scenario_typo_in_one_line(tmp_path: Path):
 def test_the_scenario_reference_page_is_up_to_date():
     assert scenario_reference.PAGE.read_text(encoding="utf-8") == scenario_reference.render(), \
         "regenerate it: python -m adaptive_joint_ctrl.tools.scenario_reference"
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["sim1_p1", "--duration", "-1"], "--duration: must be a finite number of seconds > 0"),
+    (["sim1_p1", "--duration", "0"], "--duration: must be a finite number of seconds > 0"),
+    (["sim1_p1", "--duration", "nan"], "--duration: must be a finite number of seconds > 0"),
+    (["sim1_p1", "--max-miss-rate", "2"], "--max-miss-rate: must be a rate in [0, 1]"),
+    (["sim1_p1", "--duration", "200"], "200001 horizon points, more than the 100000"),
+    (["nosuch"], "no scenario 'nosuch'"),
+])
+def test_adaptive_joint_run_refuses_bad_arguments_in_one_line(tmp_path, capsys, argv, message):
+    from adaptive_joint_ctrl.bringup import cli
+
+    with pytest.raises(SystemExit) as stopped:
+        cli.main([*argv, "--no-bag", "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert stopped.value.code == 2 and message in err and err.count("\n") == 1, err
+
+
+def test_adaptive_joint_run_refuses_an_out_that_is_a_file(tmp_path, capsys):
+    from adaptive_joint_ctrl.bringup import cli
+
+    a_file = tmp_path / "a_file"
+    a_file.write_text("")
+    for out, message in ((a_file, "is a file, not a directory"),
+                         (a_file / "sub", f"{a_file} is a file")):
+        with pytest.raises(SystemExit) as stopped:
+            cli.main(["sim1_p1", "--no-bag", "--out", str(out)])
+        err = capsys.readouterr().err
+        assert stopped.value.code == 2 and message in err and err.count("\n") == 1, err
