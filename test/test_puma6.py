@@ -118,11 +118,12 @@ def test_every_comparison_controller_builds_and_runs_on_six_joints():
 
 @pytest.mark.parametrize("plant,message", [
     ({"model": "puma560", "params": {"a1": 4.0}}, "eq. 4.1 constants"),
-    ({"model": "puma560", "friction": "yes"}, "true or false"),
-    ({"model": "puma560", "payload_offset_m": [0.0, 0.05]}, "3 values"),
+    ({"model": "puma560", "friction": "yes"}, "plant.friction: must be a boolean"),
+    ({"model": "puma560", "payload_offset_m": [0.0, 0.05]},
+     r"plant.payload_offset_m: \[0.0, 0.05\] is too short"),
     ({"model": "puma560", "joint_names": ["a", "b", "c", "d", "e", "f"]}, "joints are"),
     ({"payload_offset_m": [0.0, 0.0, 0.05]}, "options of the puma560 model"),
-    ({"model": "puma562"}, "unknown plant model"),
+    ({"model": "puma562"}, "plant.model: 'puma562' is not one of"),
 ])
 def test_plant_options_of_the_wrong_model_are_refused(plant, message):
     # A plant section with a model goes into puma6_p1, one without into sim1_p1.

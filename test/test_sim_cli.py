@@ -194,8 +194,9 @@ def test_overflow_inside_a_period_is_a_divergence_not_a_crash(tmp_path, capsys):
     assert result.diverged_at_s is not None and result.diverged_at_s < 0.5
     assert_allclose(result.diverged_at_s, (len(result.t) + 1) * 0.005)
     assert np.all(np.isfinite(result.theta))
+    # An unexpected divergence fails the run (exit status 5), with its outputs written.
     assert main(["sim1_p1", "--out", str(tmp_path), "--quiet", "--set",
-                 "timing.control_period_s=0.005"]) == 0
+                 "timing.control_period_s=0.005"]) == 5
     assert "DIVERGED" in capsys.readouterr().out
     assert json.loads((tmp_path / "metrics.json").read_text())["diverged_at_s"] > 0.0
 

@@ -25,9 +25,8 @@ from adaptive_joint_ctrl.core.controllers import law_types
 from adaptive_joint_ctrl.core.law import inertia_parameter_specs
 from adaptive_joint_ctrl.core.params import ParameterSpec
 from plant_sim.model import Puma560Params
+from plant_sim.models import DEFAULT_MODEL, MODEL_KINDS
 
-# Arm models a scenario may name. puma560 is the six-joint arm (issue 18).
-PLANT_MODELS = ("puma560_2link", "puma560")
 # Controllers that see the whole arm (core.scenario.arm_controller_builders).
 CENTRALIZED_TYPES = ("computed_torque", "computed_torque_nominal")
 # Bounds the nodes accept too: plant_sim's control_period and plant_substeps.
@@ -180,17 +179,22 @@ def plant_schema() -> dict[str, Any]:
     params = _object({f.name: _number(f"model constant {f.name} of eq. 4.1 (SI)",
                                       default=f.default)
                       for f in fields(Puma560Params)},
-                     "constants of the two-link model; defaults: the thesis's")
+                     "puma560_2link: constants of eq. 4.1; defaults: the thesis's")
     return _object({
-        "model": {"type": "string", "enum": list(PLANT_MODELS), "default": "puma560_2link",
+        "model": {"type": "string", "enum": list(MODEL_KINDS), "default": DEFAULT_MODEL,
                   "description": "the arm"},
         "joint_names": {"type": "array", "items": {"type": "string", "minLength": 1},
                         "minItems": 1, "uniqueItems": True,
-                        "default": ["shoulder", "elbow"],
-                        "description": "joint names, model order"},
+                        "description": "joint names, model order; default: the model's "
+                                       "own (puma560_2link: shoulder, elbow)"},
         "payload_kg": _number("initial payload, kg", minimum=0.0, default=0.0),
         "gravity_scale": _number("initial gravity multiplier", default=1.0),
         "params": params,
+        "payload_offset_m": {"type": "array", "items": {"type": "number"}, "minItems": 3,
+                             "maxItems": 3, "default": [0.0, 0.0, 0.0],
+                             "description": "puma560: payload position in frame {6}, m"},
+        "friction": {"type": "boolean", "default": False,
+                     "description": "puma560: the joint friction of the parameter table"},
         "effort_limits": {"type": "object", "description": "actuator limit per joint "
                           "name, N m (> 0); null or absent: none",
                           "additionalProperties": {"type": ["number", "null"],
