@@ -205,7 +205,7 @@ def test_sigkill_of_the_bring_up_takes_its_children_along(domain_id, tmp_path):
 
 
 def test_a_killed_recorder_fails_the_run_and_its_bag_is_reindexed(domain_id, tmp_path):
-    from adaptive_joint_ctrl.bags.bag_io import list_topics
+    from adaptive_joint_ctrl.bags.bag_io import SCENARIO_KEY, list_topics, read_custom_data
 
     out = tmp_path / "run"
     run = start_run(out)
@@ -232,6 +232,8 @@ def test_a_killed_recorder_fails_the_run_and_its_bag_is_reindexed(domain_id, tmp
     topics = {t.name: t.count for t in list_topics(bag)}
     assert recovered == sum(topics.values()) > 1000
     assert read_with_mcap_index(next(bag.glob("*.mcap"))) == recovered
+    # The scenario's name, which the recorder wrote into the file at its start.
+    assert read_custom_data(bag)[SCENARIO_KEY] == "sim1_p1"
     # Once indexed, a second reindex has nothing to do.
     again = subprocess.run([executable("bag_reindex"), str(bag)], capture_output=True,
                            text=True, timeout=60)
@@ -253,7 +255,8 @@ def test_an_unexpected_divergence_exits_5(domain_id, tmp_path: Path):
 
 def test_a_safe_action_in_lockstep_exits_6(domain_id, tmp_path: Path):
     out = tmp_path / "run"
-    run = start_run(out, duration="1.5")
+    # Long enough that the stop lands mid-run: the first chunk is out after ~550 steps.
+    run = start_run(out, duration="3")
     try:
         assert wait_for_recording(out / "bag", 60.0)
         controller = [pid for pid in group_members(run.pid) if b"__node:=shoulder_controller"
