@@ -270,14 +270,17 @@ def publish_to_recorder(context: Context, executor: Any, process: subprocess.Pop
     return node
 
 
-@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
 def test_signal_closes_the_bag_with_every_message(context: Context, executor: Any,
                                                   tmp_path: Path, signum: int) -> None:
+    """However many stop signals come: the later ones land in the drain and the close."""
     bag = tmp_path / "bag"
     process = start_recorder(bag, "/signal_test")
     with reaped(process):
         publish_to_recorder(context, executor, process, 300, "/signal_test")
-        process.send_signal(signum)
+        for _ in range(3):
+            process.send_signal(signum)
+            time.sleep(0.01)
         _, err = process.communicate(timeout=30)
     assert process.returncode == 0, err
     assert "Traceback" not in err
