@@ -45,6 +45,7 @@ setup(
         (f"share/{PACKAGE}/config/params", sorted(glob("config/params/*.yaml"))),
         (f"share/{PACKAGE}/config/comparison", sorted(glob("config/comparison/*.yaml"))),
         (f"share/{PACKAGE}/urdf", sorted(glob("urdf/*.urdf"))),
+        (f"share/{PACKAGE}/launch", sorted(glob("launch/*.launch.py"))),
     ],
     install_requires=["setuptools", "numpy", "PyYAML", "matplotlib", "rosbags", "pin",
                       "mcap", "jsonschema"],

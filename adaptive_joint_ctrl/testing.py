@@ -24,12 +24,13 @@ from rclpy.context import Context
 from rclpy.parameter import Parameter
 
 from adaptive_joint_ctrl.core.scenario import Scenario
-from adaptive_joint_ctrl.interface.parameters import (
+from adaptive_joint_ctrl.interface.params_files import node_values
+from adaptive_joint_ctrl.interface.topics import (
+    CLOCK_REMAP,
     PLANT_NODE,
     REFERENCE_NODE,
     controller_node_name,
 )
-from adaptive_joint_ctrl.interface.params_files import scenario_params
 from adaptive_joint_ctrl.runtime.node_process import release_context, release_nodes
 
 # Domain ids 1..200, started at an offset spread by process id, so that concurrent pytest
@@ -84,34 +85,42 @@ def overrides(values: dict[str, Any]) -> list[Parameter]:
     return [Parameter(name, value=value) for name, value in values.items()]
 
 
+def node_arguments(namespace: str = "") -> list[str]:
+    """``cli_args`` that put a node in ``namespace`` with its arm's clock, as the bring-up
+    does for a process."""
+    args = ["--ros-args", "-r", "{}:={}".format(*CLOCK_REMAP)]
+    return args + (["-r", f"__ns:={namespace}"] if namespace else [])
+
+
 def scenario_nodes(scenario: Scenario, context: Context,
                    changes: dict[str, dict[str, Any]] | None = None,
-                   extra_readers: int = 0) -> dict[str, Any]:
+                   extra_readers: int = 0, namespace: str = "") -> dict[str, Any]:
     """Plant, reference generator and one controller per joint for ``scenario``.
 
     Parameters come from the scenario as in its ROS params file, with
     ``extra_subscribers = extra_readers`` for the plant and the controllers (a test's
     collector or recorder), updated by per-node ``changes``; the nodes are keyed by node
-    name, to be added to one executor.
+    name, to be added to one executor. ``namespace`` puts them in one, with its clock.
     """
     from adaptive_joint_ctrl.nodes.joint_controller import JointControllerNode
     from adaptive_joint_ctrl.nodes.reference_generator import ReferenceGeneratorNode
     from plant_sim.plant_sim_node import PlantSimNode
 
-    params = {node: dict(section["ros__parameters"])
-              for node, section in scenario_params(scenario).items()}
+    params = node_values(scenario)
     for name in (PLANT_NODE, *map(controller_node_name, scenario.joint_names)):
         params[name]["extra_subscribers"] = extra_readers
     for node, values in (changes or {}).items():
         params[node].update(values)
+    options = {"context": context, "cli_args": node_arguments(namespace)}
     nodes = {REFERENCE_NODE: ReferenceGeneratorNode(
-        REFERENCE_NODE, context=context, parameter_overrides=overrides(params[REFERENCE_NODE]))}
+        REFERENCE_NODE, parameter_overrides=overrides(params[REFERENCE_NODE]), **options)}
     for joint in scenario.joint_names:
         name = controller_node_name(joint)
-        nodes[name] = JointControllerNode(name, context=context,
-                                          parameter_overrides=overrides(params[name]))
-    nodes[PLANT_NODE] = PlantSimNode(PLANT_NODE, context=context,
-                                     parameter_overrides=overrides(params[PLANT_NODE]))
+        nodes[name] = JointControllerNode(name, parameter_overrides=overrides(params[name]),
+                                          **options)
+    nodes[PLANT_NODE] = PlantSimNode(PLANT_NODE,
+                                     parameter_overrides=overrides(params[PLANT_NODE]),
+                                     **options)
     return nodes
 
 

@@ -40,12 +40,11 @@ from ros_bare_transport import BareController, BarePlant  # noqa: E402
 
 from adaptive_joint_ctrl.core.reference import CycloidReference  # noqa: E402
 from adaptive_joint_ctrl.core.scenario import load_scenario  # noqa: E402
-from adaptive_joint_ctrl.interface import conversions  # noqa: E402
+from adaptive_joint_ctrl.interface import conversions, topics  # noqa: E402
 from adaptive_joint_ctrl.interface.conversions import JointState  # noqa: E402
-from adaptive_joint_ctrl.interface.parameters import PLANT_NODE, controller_node_name
-from adaptive_joint_ctrl.interface.params_files import scenario_params
-from adaptive_joint_ctrl.interface.topics import control_input_qos  # noqa: E402
-from adaptive_joint_ctrl.nodes.reference_generator import horizon  # noqa: E402
+from adaptive_joint_ctrl.interface.params_files import node_values  # noqa: E402
+from adaptive_joint_ctrl.interface.topics import PLANT_NODE, controller_node_name  # noqa: E402
+from adaptive_joint_ctrl.runtime.endpoints import subscription  # noqa: E402
 from adaptive_joint_ctrl.testing import overrides  # noqa: E402
 
 # Long enough that no timed step reaches the end of the run or of the reference.
@@ -68,7 +67,7 @@ def best_us_per_step(step: Callable[[int], None], n_steps: int, repeats: int) ->
 
 def node_params(name: str) -> dict:
     scenario = load_scenario("sim4_all", {"timing.duration_s": SCENARIO_S})
-    return dict(scenario_params(scenario)[name]["ros__parameters"])
+    return dict(node_values(scenario)[name])
 
 
 def plant_steps(context: Context) -> tuple[Callable[[int], None], Callable[[int], None]]:
@@ -105,17 +104,17 @@ def controller_steps(context: Context
 
     name = controller_node_name("shoulder")
     # sim4_all's shoulder reference (config/scenarios/sim4_all.yaml).
-    times, samples = horizon(CycloidReference(-1.5707963267948966, 0.0, 1.0), 0.001,
-                             int(SCENARIO_S * 1000))
-    reference = conversions.reference_msg("shoulder", 0, times, samples)
+    source = CycloidReference(-1.5707963267948966, 0.0, 1.0)
+    steps = range(int(SCENARIO_S * 1000) + 1)
+    reference = conversions.reference_msg("shoulder", 0, [k * 1_000_000 for k in steps],
+                                          [source.sample(k * 0.001) for k in steps])
     reader = Node("effort_reader", context=context)
-    reader.create_subscription(JointState, "/shoulder/effort", lambda _m: None,
-                               control_input_qos())
+    subscription(reader, topics.effort("shoulder"), lambda _m: None, topics.CONTROL_INPUT)
     executor = rclpy.experimental.EventsExecutor(context=context)
     executor.add_node(reader)
     node = JointControllerNode(name, context=context,
                                parameter_overrides=overrides(node_params(name)))
-    node._on_reference(reference)
+    node.reference.take(reference, from_stream=False)
     executor.add_node(node)
     deadline = time.monotonic() + 30.0
     while node._readers_timer is not None:  # its readers matched

@@ -93,19 +93,20 @@ def run_echo(name: str) -> None:
     import rclpy.experimental
     from sensor_msgs.msg import JointState
 
-    from adaptive_joint_ctrl.interface.topics import control_input_qos, control_loop_qos
+    from adaptive_joint_ctrl.interface.topics import CONTROL_INPUT, CONTROL_LOOP
+    from adaptive_joint_ctrl.runtime.endpoints import qos_profile
 
     rclpy.init()
     try:
         node = rclpy.create_node(f"echo_{name}")
-        pub = node.create_publisher(JointState, f"/{name}/pong", control_loop_qos())
+        pub = node.create_publisher(JointState, f"/{name}/pong", qos_profile(CONTROL_LOOP))
         reply = JointState(name=[name])
 
         def on_ping(msg) -> None:
             reply.position = [msg.position[0], time.monotonic()]
             pub.publish(reply)
 
-        node.create_subscription(JointState, f"/{name}/ping", on_ping, control_input_qos())
+        node.create_subscription(JointState, f"/{name}/ping", on_ping, qos_profile(CONTROL_INPUT))
         executor = rclpy.experimental.EventsExecutor()
         executor.add_node(node)
         while rclpy.ok():
@@ -126,7 +127,8 @@ def smallest_loop(n_echoes: int, period_s: float | None) -> dict[str, float]:
     from ros_bare_transport import wait_for_graph  # this script's folder is on the path
     from sensor_msgs.msg import JointState
 
-    from adaptive_joint_ctrl.interface.topics import control_input_qos, control_loop_qos
+    from adaptive_joint_ctrl.interface.topics import CONTROL_INPUT, CONTROL_LOOP
+    from adaptive_joint_ctrl.runtime.endpoints import qos_profile
     from adaptive_joint_ctrl.runtime.node_process import release_context
 
     names = [f"echo{i}" for i in range(n_echoes)]
@@ -140,7 +142,7 @@ def smallest_loop(n_echoes: int, period_s: float | None) -> dict[str, float]:
     try:
         node = rclpy.create_node("smallest_loop", context=context)
         nodes.append(node)
-        pubs = [node.create_publisher(JointState, f"/{n}/ping", control_loop_qos())
+        pubs = [node.create_publisher(JointState, f"/{n}/ping", qos_profile(CONTROL_LOOP))
                 for n in names]
         ping = JointState(name=["ping"])
 
@@ -166,7 +168,7 @@ def smallest_loop(n_echoes: int, period_s: float | None) -> dict[str, float]:
                 send()
 
         subs = [node.create_subscription(JointState, f"/{n}/pong",
-                                         lambda m, n=n: on_pong(n, m), control_input_qos())
+                                         lambda m, n=n: on_pong(n, m), qos_profile(CONTROL_INPUT))
                 for n in names]
         executor = rclpy.experimental.EventsExecutor(context=context)
         executor.add_node(node)

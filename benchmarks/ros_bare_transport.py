@@ -34,16 +34,12 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from adaptive_joint_ctrl.core.law import LawOutput
-from adaptive_joint_ctrl.interface import conversions
+from adaptive_joint_ctrl.interface import conversions, topics
 from adaptive_joint_ctrl.interface.conversions import JointState
-from adaptive_joint_ctrl.interface.topics import (
-    TELEMETRY_DEPTH,
-    control_input_qos,
-    control_loop_qos,
-    telemetry_qos,
-)
+from adaptive_joint_ctrl.interface.topics import TELEMETRY_DEPTH
 from adaptive_joint_ctrl.runtime import scheduling
 from adaptive_joint_ctrl.runtime.diagnostics import LogHistogram
+from adaptive_joint_ctrl.runtime.endpoints import publisher, subscription
 
 # Republish the awaited state after this long without progress (plant_sim's default
 # state_resend_period), checked this often (plant_sim's timeout timer), s.
@@ -60,13 +56,11 @@ class BarePlant:
         self.period_ns = period_ns
         self.step = 0
         self._zeros = [0.0] * len(joints)
-        self.joint_pubs = [node.create_publisher(JointState, f"/{j}/joint_state",
-                                                 control_loop_qos()) for j in joints]
-        record_qos = telemetry_qos(record_depth)
-        self._states = node.create_publisher(JointState, "/joint_states", record_qos)
-        self._clock = node.create_publisher(conversions.Clock, "/clock", record_qos)
-        self._applied = node.create_publisher(JointState, "/applied_effort", record_qos)
-        self._disturbance = node.create_publisher(JointState, "/disturbance", record_qos)
+        self.joint_pubs = [publisher(node, topics.joint_state(j)) for j in joints]
+        self._states = publisher(node, topics.JOINT_STATES, record_depth)
+        self._clock = publisher(node, topics.CLOCK, record_depth)
+        self._applied = publisher(node, topics.APPLIED_EFFORT, record_depth)
+        self._disturbance = publisher(node, topics.DISTURBANCE, record_depth)
         self._joint_buffers = [conversions.JointStateBuffer((j,)) for j in joints]
         self._states_buffer = conversions.JointStateBuffer(joints)
         self._applied_buffer = conversions.JointStateBuffer(joints, ("effort",))
@@ -119,10 +113,9 @@ class BareController:
     """A controller's publishers and buffers, answering each state at once."""
 
     def __init__(self, node: Node, joint: str, record_depth: int = TELEMETRY_DEPTH) -> None:
-        self._effort = node.create_publisher(JointState, f"/{joint}/effort",
-                                             control_loop_qos())
-        self._state = node.create_publisher(JointState, f"/{joint}/controller_state",
-                                            telemetry_qos(record_depth))
+        self._effort = publisher(node, topics.effort(joint))
+        self._state = publisher(node, topics.CONTROLLER_STATE, record_depth,
+                                name=topics.controller_state_name(joint).lstrip("/"))
         self._out = LawOutput(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False)
         self._effort_buffer = conversions.EffortBuffer(joint)
         self._state_buffer = conversions.ControllerStateBuffer()
@@ -134,9 +127,8 @@ class BareController:
 
 
 def subscribe_efforts(node: Node, joints: list[str], on_effort: Callable) -> list:
-    return [node.create_subscription(JointState, f"/{j}/effort",
-                                     lambda m, j=j: on_effort(j, m), control_input_qos())
-            for j in joints]
+    return [subscription(node, topics.effort(j), lambda m, j=j: on_effort(j, m),
+                         topics.CONTROL_INPUT) for j in joints]
 
 
 def wait_for_graph(executor, subs: list, pubs: list) -> None:
@@ -242,8 +234,7 @@ def report(steps: int, wall_s: float, cpu_s: float, extra: dict | None = None) -
 def run_controller(joint: str, record_depth: int) -> None:
     node = rclpy.create_node(f"bare_{joint}_controller")
     controller = BareController(node, joint, record_depth)
-    node.create_subscription(JointState, f"/{joint}/joint_state", controller.on_state,
-                             control_input_qos())
+    subscription(node, topics.joint_state(joint), controller.on_state, topics.CONTROL_INPUT)
     executor = rclpy.experimental.EventsExecutor()
     executor.add_node(node)
     while rclpy.ok():

@@ -30,13 +30,13 @@ from adaptive_joint_ctrl.bringup.supervision import (
     start_child,
     stop_children,
     system_commands,
+    system_nodes,
 )
 from adaptive_joint_ctrl.core.law import AdaptiveJointLaw, AdaptiveLawConfig, JointSample
 from adaptive_joint_ctrl.core.reference import CycloidReference
 from adaptive_joint_ctrl.core.scenario import load_scenario
-from adaptive_joint_ctrl.interface import conversions
+from adaptive_joint_ctrl.core.trajectory import Trajectory
 from adaptive_joint_ctrl.interface.params_files import write_params_file
-from adaptive_joint_ctrl.nodes.reference_generator import horizon
 from adaptive_joint_ctrl.runtime import scheduling
 
 HERE = Path(__file__).resolve().parent
@@ -113,16 +113,17 @@ def four_processes(name: str, duration: float, mode: str = "lockstep",
         params = write_params_file(scenario, Path(out) / "params.yaml")
         children = []
         try:
-            for child_name, command in system_commands(scenario, params, mode, 0,
-                                                       realtime_priority):
-                if child_name == "plant_sim":  # the last value of a parameter wins
-                    command = [*command, "-p", "autostart:=true", "-p",
-                               f"plant_step:={plant_step}"]
+            nodes = system_nodes(scenario, mode, 0, realtime_priority)
+            for child_name, command in system_commands(nodes, params):
+                # The last value of a parameter wins: no bring-up starts or activates them.
+                command = [*command, "-p", "autostart:=true"]
+                if child_name == "plant_sim":
+                    command += ["-p", f"plant_step:={plant_step}"]
                 children.append(start_child(child_name, command, Path(out) / "logs"))
                 # One participant at a time (docs/ros_interface.md): the next starts once
                 # this one has logged from its constructor.
                 wait_for_line(Path(out) / "logs" / f"{child_name}.log",
-                              STARTED_LINE.get(child_name, "controlling joint"), 60.0)
+                              STARTED_LINE.get(child_name, "active: answering"), 60.0)
             closing = wait_for_line(Path(out) / "logs" / "plant_sim.log", " steps per wall "
                                     "second", 120.0)
             return closing_figures(re.search(r"(finished|diverged).*", closing).group(0))
@@ -156,8 +157,8 @@ def law_compute_us(n_steps: int = 3000, repeats: int = 5, evict: bool = False
     step then starts cold, as it does in the node.
     """
     ref = CycloidReference(-1.5707963267948966, 0.0, 1.0)
-    times, samples = horizon(ref, 0.001, n_steps)
-    table = conversions.ReferenceHorizon(times, samples)
+    table = Trajectory.from_samples([k * 1_000_000 for k in range(n_steps + 1)],
+                                    [ref.sample(k * 0.001) for k in range(n_steps + 1)])
     junk = np.ones(4 * 1024 * 1024)
     other = {str(i): [i, str(i)] for i in range(20000)}
     timings = []
@@ -168,7 +169,7 @@ def law_compute_us(n_steps: int = 3000, repeats: int = 5, evict: bool = False
                 junk.sum()
                 json.dumps(other)
             start = time.perf_counter_ns()
-            r = table.lookup(k * 1_000_000)
+            r = table.sample(k * 1_000_000)
             law.compute(JointSample(-1.57 + 1e-4 * k, 0.01, r.position, r.velocity,
                                     r.acceleration), 0.001)
             timings.append(time.perf_counter_ns() - start)

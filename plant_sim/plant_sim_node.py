@@ -2,18 +2,20 @@
 node.
 
 It owns sim time. Each step it publishes the state at ``t_k = k * control_period``
-(integer ns) on ``/clock``, ``/joint_states`` and ``/<joint>/joint_state``, collects one
-``/<joint>/effort`` per joint answering that stamp, and advances one period with
+(integer ns) on ``clock``, ``joint_states`` and ``<joint>/joint_state``, collects one
+``<joint>/effort`` per joint answering that stamp, and advances one period with
 ``PlantStepper`` (limits, disturbances, RK4), then publishes what it applied on
-``/applied_effort`` and ``/disturbance`` (stamped ``t_k``).
+``applied_effort`` and ``disturbance`` (stamped ``t_k``). All names are relative: in a
+namespace the arm's clock is ``<ns>/clock`` (interface/topics.py). Being the source of
+sim time, it refuses ``use_sim_time``.
 
 - ``lockstep``: it advances as soon as every joint has answered, so runs are
   deterministic; a joint that does not answer within ``effort_timeout`` (wall s) gets the
   ``safe_action`` (hold, zero or damping).
 - ``realtime``: a steady wall-clock timer advances it every period with the latest valid
   effort (zero-order hold); a step without a fresh effort is a deadline miss. A tick
-  publishes only ``/<joint>/joint_state`` and ``/clock`` at once; the step's
-  ``/joint_states``, ``/applied_effort`` and ``/disturbance`` follow once its efforts are
+  publishes only ``<joint>/joint_state`` and ``clock`` at once; the step's
+  ``joint_states``, ``applied_effort`` and ``disturbance`` follow once its efforts are
   in (or after the next tick's states), in the slack of the period.
 
 See docs/ros_interface.md.
@@ -33,30 +35,22 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
-from adaptive_joint_ctrl.interface import conversions
+from adaptive_joint_ctrl.interface import conversions, topics
 from adaptive_joint_ctrl.interface.conversions import BadInput, JointState
-from adaptive_joint_ctrl.interface.parameters import RosParam, refusal
-from adaptive_joint_ctrl.interface.topics import (
-    MAX_RECORD_DEPTH,
-    TELEMETRY_DEPTH,
-    control_input_qos,
-    control_loop_qos,
-    default_qos,
-    telemetry_qos,
+from adaptive_joint_ctrl.interface.parameters import (
+    model_param,
+    plant_joint_params,
+    plant_params,
+    refusal,
+    specs_by_name,
 )
 from adaptive_joint_ctrl.runtime.diagnostics import LogHistogram, NodeDiagnostics
+from adaptive_joint_ctrl.runtime.endpoints import publisher, subscription
 from adaptive_joint_ctrl.runtime.node_process import spin_node
 from adaptive_joint_ctrl.runtime.params import declare
 from plant_sim.disturbances import DisturbanceSchedule, disturbance_from_dict
-from plant_sim.model import HELD_STEP_IMPLEMENTATIONS, PlantConditions, Puma560Params
-from plant_sim.models import (
-    DEFAULT_MODEL,
-    MODEL_KINDS,
-    NO_OFFSET,
-    build_arm_model,
-    has_compiled_step,
-    model_joint_names,
-)
+from plant_sim.model import PlantConditions, Puma560Params
+from plant_sim.models import build_arm_model, has_compiled_step
 from plant_sim.stepper import DIVERGENCE_SPEED_RAD_S, PlantStepper
 
 DUPLICATE_EFFORT = "duplicate_effort"
@@ -65,8 +59,8 @@ BAD_KEYS = (conversions.NON_FINITE, conversions.WRONG_JOINT, conversions.BAD_ARR
             conversions.STALE_STAMP, DUPLICATE_EFFORT, PUBLISHER_CONFLICT)
 OTHER_KEYS = ("steps", "effort_timeouts", "safe_actions", "deadline_misses", "late_efforts",
               "saturated", "resets", "external_torques", "state_resends", "repeated_efforts")
-SAFE_ACTIONS = ("hold", "zero", "damping")
-MODELS = MODEL_KINDS
+SIM_TIME_REFUSAL = ("use_sim_time must be false: plant_sim is the source of sim time (it "
+                    "publishes the clock) and cannot run on it")
 
 
 class HeldRecord(NamedTuple):
@@ -81,74 +75,6 @@ class HeldRecord(NamedTuple):
     efforts: Sequence[float] = ()
 
 
-def model_param() -> RosParam:
-    """The arm model, read first: the joint names' default is its joints."""
-    return RosParam("model", DEFAULT_MODEL, "arm model: puma560_2link (thesis eq. 4.1) or "
-                    "puma560 (six joints, Pinocchio)", choices=MODELS, read_only=True)
-
-
-def base_params(model: str = DEFAULT_MODEL) -> tuple[RosParam, ...]:
-    """Parameters read before the joint count is known, for the arm ``model``."""
-    model_defaults = Puma560Params()
-    return (
-        RosParam("joint_names", list(model_joint_names(model)), "joints, model order "
-                 "(default: the model's)", read_only=True),
-        *(RosParam(f"model_params.{name}", float(getattr(model_defaults, name)),
-                   f"model constant {name} of eq. 4.1 (SI; puma560_2link only)", -1e6, 1e6,
-                   read_only=True)
-          for name in Puma560Params.__dataclass_fields__),
-        RosParam("payload_offset", list(NO_OFFSET), "payload position in frame {6}, m "
-                 "(puma560 only)", read_only=True),
-        RosParam("friction", False, "the table's joint friction (puma560 only)",
-                 read_only=True),
-        RosParam("timing_mode", "lockstep", "lockstep (sim time, deterministic) or "
-                 "realtime (wall-clock timer, zero-order hold)",
-                 choices=("lockstep", "realtime"), read_only=True),
-        RosParam("control_period", 0.001, "control period, s", 1e-6, 10.0, read_only=True),
-        RosParam("plant_substeps", 4, "RK4 substeps per period", 1, 1000, read_only=True),
-        RosParam("plant_step", "auto", "RK4 period: compiled (plant_sim/_puma_rk4.c), python, "
-                 "or auto (compiled where it was built); the same results",
-                 choices=HELD_STEP_IMPLEMENTATIONS, read_only=True),
-        RosParam("duration", 3.0, "run length, s; 0 = until stopped", 0.0, 1e7,
-                 read_only=True),
-        RosParam("payload_kg", 0.0, "initial payload, kg", 0.0, 1e4, read_only=True),
-        RosParam("gravity_scale", 1.0, "initial gravity multiplier", -100.0, 100.0,
-                 read_only=True),
-        RosParam("disturbances", "[]", "disturbance schedule: a YAML/JSON list of scenario "
-                 "disturbance entries", read_only=True),
-        RosParam("effort_timeout", 1.0, "wall time to wait for a joint's effort before the "
-                 "safe action, s", 1e-3, 3600.0),
-        RosParam("state_resend_period", 0.25, "lockstep: while a joint's effort for the "
-                 "current step is missing, republish the joint states this often (a sample "
-                 "sent while discovery completes is lost), s", 1e-3, 3600.0),
-        RosParam("safe_action", "hold", "torque of a joint whose controller is missing: "
-                 "hold the last, zero, or damping", choices=SAFE_ACTIONS),
-        RosParam("damping_gain", 10.0, "damping safe action -gain * qdot, N m s/rad",
-                 0.0, 1e6),
-        RosParam("autostart", True, "start stepping once the graph is ready (else wait "
-                 "for ~/start)", read_only=True),
-        RosParam("extra_subscribers", 0, "readers (recorder, collector) /joint_states, "
-                 "/applied_effort and /disturbance must have matched before the first step",
-                 0, 100),
-        RosParam("record_depth", TELEMETRY_DEPTH, "keep-last depth of the /joint_states, "
-                 "/applied_effort, /disturbance and /clock writers: how many steps a passive "
-                 "reader (recorder, collector) may fall behind without a loss", 1,
-                 MAX_RECORD_DEPTH, read_only=True),
-        RosParam("ack_every_steps", 0, "lockstep back-pressure: every so many steps wait "
-                 "until all readers acknowledged /joint_states; 0 = off", 0, 10**6),
-        RosParam("ack_timeout", 1.0, "bound of one back-pressure wait, s", 1e-3, 60.0),
-    )
-
-
-def joint_params(n: int) -> tuple[RosParam, ...]:
-    """Per-joint arrays, sized by the joint count."""
-    return (
-        RosParam("effort_limits", [0.0] * n, "actuator limit per joint, N m; 0 = none"),
-        RosParam("initial_positions", [0.0] * n, "initial angles, rad", read_only=True),
-        RosParam("initial_velocities", [0.0] * n, "initial speeds, rad/s", read_only=True),
-    )
-
-
 def limits_from_param(values: Sequence[float]) -> tuple[float | None, ...]:
     """``effort_limits`` (0 = none) to the ``PlantStepper`` form."""
     return tuple(None if v == 0.0 else float(v) for v in values)
@@ -160,13 +86,15 @@ class PlantSimNode(Node):
     def __init__(self, node_name: str = "plant_sim", **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
         cfg = declare(self, (model_param(),))
-        base = base_params(cfg["model"])
-        self._params = {p.name: p for p in (model_param(), *base)}
+        if self.get_parameter("use_sim_time").value:
+            raise ValueError(SIM_TIME_REFUSAL)
+        base = plant_params(cfg["model"])
+        self._params = specs_by_name((model_param(), *base))
         cfg.update(declare(self, base))
         self.joint_names = tuple(cfg["joint_names"])
         n = len(self.joint_names)
-        self._params.update({p.name: p for p in joint_params(n)})
-        cfg.update(declare(self, joint_params(n)))
+        self._params.update(specs_by_name(plant_joint_params(n)))
+        cfg.update(declare(self, plant_joint_params(n)))
         self._cfg = cfg
         self._check_arrays(cfg, n)
         self.period_ns = int(round(cfg["control_period"] * 1e9))
@@ -247,18 +175,16 @@ class PlantSimNode(Node):
         return "compiled" if wanted != "python" and compiled else "python"
 
     def _create_interfaces(self) -> None:
-        # /clock too: a recorder records it like the record topics.
-        record_qos = telemetry_qos(self._cfg["record_depth"])
-        self._clock_pub = self.create_publisher(conversions.Clock, "/clock", record_qos)
-        self._states_pub = self.create_publisher(JointState, "/joint_states", record_qos)
-        self._joint_pubs = [self.create_publisher(JointState, f"/{j}/joint_state",
-                                                  control_loop_qos()) for j in self.joint_names]
-        self._applied_pub = self.create_publisher(JointState, "/applied_effort", record_qos)
-        self._disturbance_pub = self.create_publisher(JointState, "/disturbance", record_qos)
+        # The clock too keeps record_depth: a recorder records it like the record topics.
+        depth = self._cfg["record_depth"]
+        self._clock_pub = publisher(self, topics.CLOCK, depth)
+        self._states_pub = publisher(self, topics.JOINT_STATES, depth)
+        self._joint_pubs = [publisher(self, topics.joint_state(j)) for j in self.joint_names]
+        self._applied_pub = publisher(self, topics.APPLIED_EFFORT, depth)
+        self._disturbance_pub = publisher(self, topics.DISTURBANCE, depth)
         self._effort_subs = [
-            self.create_subscription(JointState, f"/{j}/effort",
-                                     lambda msg, j=j: self._on_effort(j, msg),
-                                     control_input_qos())
+            subscription(self, topics.effort(j), lambda msg, j=j: self._on_effort(j, msg),
+                         topics.CONTROL_INPUT)
             for j in self.joint_names]
         self._joint_index = {j: i for i, j in enumerate(self.joint_names)}
         self._joint_buffers = [conversions.JointStateBuffer((j,)) for j in self.joint_names]
@@ -266,8 +192,7 @@ class PlantSimNode(Node):
         self._applied_buffer = conversions.JointStateBuffer(self.joint_names, ("effort",))
         self._disturbance_buffer = conversions.JointStateBuffer(self.joint_names, ("effort",))
         self._clock_buffer = conversions.ClockBuffer()
-        self.create_subscription(JointState, "/external_torque", self._on_external,
-                                 default_qos())
+        subscription(self, topics.EXTERNAL_TORQUE, self._on_external)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.create_service(Trigger, "~/start", self._on_start)
 
@@ -326,9 +251,14 @@ class PlantSimNode(Node):
 
     def _on_start(self, _request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:
+        if self.finished:
+            response.success = False
+            response.message = (f"finished at step {self.stepper.step_index} "
+                                f"(t = {self.stepper.time_s} s); ~/reset runs it again")
+            return response
         self._start_requested = True
         response.success = True
-        response.message = "started" if self.started else "starting once the graph is ready"
+        response.message = "running" if self.started else "starting once the graph is ready"
         return response
 
     # --- inputs ----------------------------------------------------------------------
@@ -337,12 +267,12 @@ class PlantSimNode(Node):
         try:
             stamp_ns, effort = conversions.parse_effort(msg, joint)
         except BadInput as error:
-            self.diagnostics.bad_input(error.kind, f"/{joint}/effort rejected: {error}")
+            self.diagnostics.bad_input(error.kind, f"{joint}/effort rejected: {error}")
             return
         j = self._joint_index[joint]
         if self._effort_subs[j].get_publisher_count() > 1:
             self._conflicted.add(joint)
-            self.diagnostics.bad_input(PUBLISHER_CONFLICT, f"/{joint}/effort has "
+            self.diagnostics.bad_input(PUBLISHER_CONFLICT, f"{joint}/effort has "
                                        f"{self._effort_subs[j].get_publisher_count()} "
                                        f"publishers: {joint} gets the safe action")
             self._try_advance()
@@ -393,7 +323,7 @@ class PlantSimNode(Node):
         try:
             _, torques = conversions.parse_joint_efforts(msg, self.joint_names)
         except BadInput as error:
-            self.diagnostics.bad_input(error.kind, f"/external_torque rejected: {error}")
+            self.diagnostics.bad_input(error.kind, f"external_torque rejected: {error}")
             return
         for name, value in torques.items():
             self._external_runtime[self._joint_index[name]] = value
@@ -402,6 +332,8 @@ class PlantSimNode(Node):
 
     def _on_set_parameters(self, params: list) -> SetParametersResult:
         for param in params:
+            if param.name == "use_sim_time" and param.value:
+                return SetParametersResult(successful=False, reason=SIM_TIME_REFUSAL)
             spec = self._params.get(param.name)
             if spec is None:
                 continue
@@ -607,12 +539,18 @@ class PlantSimNode(Node):
         self._reset_loop()
         self._external_runtime = [0.0] * len(self.joint_names)
         self.finished = False
+        # The statistics of the new run start now: counters, latency, steps per second.
+        self.diagnostics.counters.reset(keep=("resets",))
         self.diagnostics.count("resets")
-        self.diagnostics.set_value("state", "running")
+        self._latency_ns.reset()
+        self._started_at = time.monotonic()
+        self._started_cpu = time.process_time()
+        self.diagnostics.set_value("state", "running" if self.started else "waiting")
         if self.started:
             self._publish_state()
         response.success = True
-        response.message = "plant back to its initial state at t = 0"
+        response.message = ("plant back to its initial state at t = 0, statistics restarted"
+                            + ("" if self.started else "; it steps once started"))
         return response
 
 

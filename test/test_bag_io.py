@@ -127,7 +127,7 @@ def test_an_effort_lost_by_the_recorder_comes_from_controller_state(
 def test_missing_topics_are_named(offline: SimulationResult, tmp_path: Path) -> None:
     no_states = tmp_path / "no_states"
     write_simulation_bag(offline, no_states, topics=["/shoulder/effort", "/clock"])
-    with pytest.raises(BagError, match="no /joint_states topic"):
+    with pytest.raises(BagError, match="no joint_states topic"):
         read_run(no_states)
     no_effort = tmp_path / "no_effort"
     write_simulation_bag(offline, no_effort, topics=["/joint_states", "/shoulder/effort"])

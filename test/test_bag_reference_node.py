@@ -30,7 +30,9 @@ def bag_generator(context: Context, bag: Path, topic: str = "/joint_states") -> 
     return ReferenceGeneratorNode("reference_generator", context=context, parameter_overrides=[
         Parameter("joints", value=["shoulder", "elbow"]), Parameter("source", value="bag"),
         Parameter("bag.path", value=str(bag)), Parameter("bag.topic", value=topic),
-        Parameter("control_period", value=0.001), Parameter("duration", value=N_STEPS * 1e-3)])
+        Parameter("control_period", value=0.001), Parameter("duration", value=N_STEPS * 1e-3),
+        Parameter("horizon", value=N_STEPS * 1e-3), Parameter("horizon_chunk", value=0.05),
+        Parameter("use_sim_time", value=True)])
 
 
 def test_horizon_from_a_recorded_joint_states(context: Context, executor: Any,
@@ -40,20 +42,23 @@ def test_horizon_from_a_recorded_joint_states(context: Context, executor: Any,
     write_simulation_bag(offline, bag, topics=["/joint_states"])
     generator = bag_generator(context, bag)
     listener = Node("reference_listener", context=context)
-    got: list[JointTrajectory] = []
-    listener.create_subscription(JointTrajectory, "/elbow/reference", got.append, QoSProfile(
-        depth=1, reliability=ReliabilityPolicy.RELIABLE,
+    got: dict[int, Any] = {}
+
+    def take(msg: JointTrajectory) -> None:  # the chunks of the stream, by absolute time
+        start = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        for point in msg.points:
+            got[start + point.time_from_start.nanosec] = point
+
+    listener.create_subscription(JointTrajectory, "/elbow/reference", take, QoSProfile(
+        depth=100, reliability=ReliabilityPolicy.RELIABLE,
         durability=DurabilityPolicy.TRANSIENT_LOCAL))
     for node in (generator, listener):
         executor.add_node(node)
     deadline = time.monotonic() + 20.0
-    while not got and time.monotonic() < deadline:
+    while N_STEPS * 1_000_000 not in got and time.monotonic() < deadline:
         executor.spin_once(timeout_sec=0.05)
-    assert got, "no horizon received"
-    points = got[-1].points
-    assert len(points) == N_STEPS + 1
-    assert [p.time_from_start.nanosec for p in points] == [k * 1_000_000
-                                                          for k in range(N_STEPS + 1)]
+    assert N_STEPS * 1_000_000 in got, "no horizon received"
+    points = [got[k * 1_000_000] for k in range(N_STEPS + 1)]
     positions = np.array([p.positions[0] for p in points])
     velocities = np.array([p.velocities[0] for p in points])
     accelerations = np.array([p.accelerations[0] for p in points])

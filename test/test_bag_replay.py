@@ -60,11 +60,9 @@ DURATION_S = 0.5
 
 
 def run_topics(joints: tuple[str, ...]) -> list[str]:
-    topics = ["/joint_states", "/clock", "/applied_effort", "/disturbance"]
-    for joint in joints:
-        topics += [f"/{joint}/{leaf}" for leaf in
-                   ("joint_state", "effort", "controller_state", "reference")]
-    return topics
+    from adaptive_joint_ctrl.interface import topics
+
+    return [t for t in topics.run_topics(joints) if t != topics.DIAGNOSTICS.name]
 
 
 @pytest.fixture(scope="module")
@@ -152,14 +150,14 @@ def test_lockstep_bag_reads_back_as_the_offline_run(lockstep_bag: Path) -> None:
 def test_controller_regression_replay_reproduces_recorded_efforts(
         lockstep_bag: Path, context: Context, executor: Any) -> None:
     """Recorded state and reference into a fresh controller: the same efforts to 1e-12."""
-    from adaptive_joint_ctrl.interface.parameters import controller_node_name
-    from adaptive_joint_ctrl.interface.params_files import scenario_params
+    from adaptive_joint_ctrl.interface.params_files import node_values
+    from adaptive_joint_ctrl.interface.topics import controller_node_name
     from adaptive_joint_ctrl.nodes.joint_controller import JointControllerNode
 
     scenario = load_scenario(SCENARIO, {"timing.duration_s": DURATION_S})
     joint = "shoulder"
     name = controller_node_name(joint)
-    params = scenario_params(scenario)[name]["ros__parameters"]
+    params = node_values(scenario)[name]
     controller = JointControllerNode(name, context=context, parameter_overrides=[
         Parameter(k, value=v) for k, v in params.items()])
     recording = load_recording(lockstep_bag, [f"/{joint}/joint_state", f"/{joint}/reference"])

@@ -26,10 +26,15 @@ ROOMS = (
     ("tools", 7, ("adaptive_joint_ctrl/tools/*", "adaptive_joint_ctrl/testing.py")),
 )
 # Rooms that must run without ROS: the numerical core and what it stands on, the files
-# written from results, and the ROS-free half of the interface (parameter specs).
+# written from results, and the ROS-free half of the interface (the names, types and QoS
+# of the graph, parameter specs, params files, the arm's node list, the generated docs
+# tables), which the bag tools use on a machine without ROS.
 ROS_FREE = ("plant", "core", "output")
-ROS_FREE_FILES = ("adaptive_joint_ctrl/interface/parameters.py",
-                  "adaptive_joint_ctrl/interface/params_files.py")
+ROS_FREE_FILES = ("adaptive_joint_ctrl/interface/topics.py",
+                  "adaptive_joint_ctrl/interface/parameters.py",
+                  "adaptive_joint_ctrl/interface/params_files.py",
+                  "adaptive_joint_ctrl/interface/system.py",
+                  "adaptive_joint_ctrl/interface/doc_tables.py")
 ROS_MODULES = ("rclpy", "rcl_interfaces", "builtin_interfaces", "std_msgs", "std_srvs",
                "sensor_msgs", "trajectory_msgs", "rosgraph_msgs", "diagnostic_msgs",
                "lifecycle_msgs", "launch", "launch_ros")

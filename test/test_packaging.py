@@ -140,6 +140,29 @@ def test_installed_executable_runs(install, tmp_path):
     assert "sim4_all" in result.stdout and "sim1_p1" in result.stdout
 
 
+def test_the_launch_file_is_installed(install):
+    launch = install / PACKAGE / "share" / PACKAGE / "launch" / "arm.launch.py"
+    assert launch.read_text(encoding="utf-8") == (REPO / "launch" / "arm.launch.py").read_text(
+        encoding="utf-8")
+
+
+def test_the_installed_bringup_runs_its_installed_siblings(install, tmp_path, domain_id):
+    """``ros2 run adaptive_joint_ctrl adaptive-joint-run`` after ``colcon build``: the
+    bring-up finds plant_sim and the others in lib/adaptive_joint_ctrl of the sourced
+    install (AMENT_PREFIX_PATH), and the run completes."""
+    lib = install / PACKAGE / "lib" / PACKAGE
+    probe = ("from adaptive_joint_ctrl.bringup.supervision import executable; "
+             "print(executable('plant_sim'))")
+    found = sourced(install, f"{sys.executable} -c \"{probe}\"", tmp_path)
+    assert found.returncode == 0, found.stderr
+    assert Path(found.stdout.strip()) == lib / "plant_sim"
+    out = tmp_path / "run"
+    run = sourced(install, f"{lib / 'adaptive-joint-run'} sim1_p1 --duration 0.05 --no-bag "
+                           f"--out {out} --timeout 60", tmp_path)
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert (out / "metrics.json").is_file()
+
+
 def test_symlink_install_builds(tmp_path):
     install = build_workspace(tmp_path, "--symlink-install")
     assert_executables_installed(install)

@@ -7,7 +7,10 @@ as a Jazzy ``ros2 bag info`` / ``ros2 bag play`` reads them.
 ``read_run`` turns the bag of a run (see docs/architecture.md for the topics) into the
 same ``SimulationResult`` as the offline runner: one row per control step ``t_k``, the
 rows matched across topics by ``header.stamp`` (integer nanoseconds), never by arrival
-order. ``write_simulation_bag`` does the reverse for tests and for examples: the topics the
+order. The topic names come from ``interface/topics.py``: an arm's run in a namespace
+(``/arm1/joint_states``, ...) reads like one in the root namespace, and a bag recorded
+before the names of issue 15 (``/<joint>/controller_state``) still reads.
+``write_simulation_bag`` does the reverse for tests and for examples: the topics the
 running system would publish for an offline result.
 """
 
@@ -49,21 +52,22 @@ from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
 from adaptive_joint_ctrl.core.simulation import SimulationResult
+from adaptive_joint_ctrl.interface import topics as topic_names
+from adaptive_joint_ctrl.interface.topics import (
+    CLOCK_TYPE,
+    DIAGNOSTICS_TYPE,
+    JOINT_STATE_TYPE,
+    TRAJECTORY_TYPE,
+)
 
 LOGGER = logging.getLogger(__name__)
 
 BAG_VERSION = 9
 STORAGE_CHOICES = ("mcap", "sqlite3")
-JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"
-TRAJECTORY_TYPE = "trajectory_msgs/msg/JointTrajectory"
-CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
-DIAGNOSTICS_TYPE = "diagnostic_msgs/msg/DiagnosticArray"
-JOINT_STATES_TOPIC = "/joint_states"
-APPLIED_EFFORT_TOPIC = "/applied_effort"
-DISTURBANCE_TOPIC = "/disturbance"
-DIAGNOSTICS_TOPIC = "/diagnostics"
+DIAGNOSTICS_TOPIC = topic_names.DIAGNOSTICS.name
 CONTROLLER_STATE_FIELDS = ("e", "edot", "r", "k_i", "k_p", "k_d", "k_f", "effort",
                            "saturated")
+__all__ = ["CLOCK_TYPE", "DIAGNOSTICS_TYPE", "JOINT_STATE_TYPE", "TRAJECTORY_TYPE"]
 # rmw's "infinite" duration and the way rosbag2 (Jazzy) writes it in metadata.yaml.
 RMW_DURATION_INFINITE_NS = 2 ** 63 - 1
 INFINITE_QOS_TIME = QosTime(9223372036, 854775807)
@@ -84,9 +88,56 @@ def jazzy_typestore() -> Typestore:
     return get_typestore(Stores.ROS2_JAZZY)
 
 
-def joint_topic(joint: str, leaf: str) -> str:
-    """``/<joint>/<leaf>``, e.g. ``joint_topic("elbow", "effort") == "/elbow/effort"``."""
-    return f"/{joint}/{leaf}"
+@dataclass(frozen=True)
+class RunTopics:
+    """The full names of one arm's topics in a bag: the arm's namespace (``""`` for the
+    root) and, per joint, the topic its controller state is on."""
+
+    namespace: str
+    controller_states: dict[str, str]
+
+    def name(self, relative: str) -> str:
+        return topic_names.resolve(relative, self.namespace)
+
+    @property
+    def joint_states(self) -> str:
+        return self.name(topic_names.JOINT_STATES.name)
+
+    @property
+    def applied_effort(self) -> str:
+        return self.name(topic_names.APPLIED_EFFORT.name)
+
+    @property
+    def disturbance(self) -> str:
+        return self.name(topic_names.DISTURBANCE.name)
+
+    def effort(self, joint: str) -> str:
+        return self.name(topic_names.effort(joint).name)
+
+    def reference(self, joint: str) -> str:
+        return self.name(topic_names.reference(joint).name)
+
+    def plant_status(self) -> tuple[str, ...]:
+        """How the plant named its ``/diagnostics`` status (bags of the offline
+        ``write_simulation_bag`` before issue 15 said ``plant_sim``)."""
+        full = topic_names.node_full_name(topic_names.PLANT_NODE, self.namespace)
+        return (full,) if self.namespace else (full, topic_names.PLANT_NODE)
+
+
+def controller_state_candidates(joint: str, namespace: str) -> tuple[str, ...]:
+    """Where a joint's controller state may be, newest naming first: a joint controller's
+    ``~/controller_state``, the computed-torque node's ``~/<joint>/controller_state``, and
+    the name before issue 15 (``/<joint>/controller_state``, root namespace only)."""
+    ct = topic_names.resolve(topic_names.computed_torque_state(joint).name, namespace,
+                        topic_names.COMPUTED_TORQUE_NODE)
+    names = (topic_names.controller_state_name(joint, namespace), ct)
+    return names + ((topic_names.legacy_controller_state(joint),) if not namespace else ())
+
+
+def arm_namespaces(present: Iterable[str]) -> list[str]:
+    """The namespaces of the arms whose ``joint_states`` are among topic names."""
+    leaf = "/" + topic_names.JOINT_STATES.name
+    return sorted(name[:-len(leaf)] for name in present if name.endswith(leaf))
 
 
 # ----------------------------------------------------------------------------- writing
@@ -322,7 +373,8 @@ class MessageFactory:
 
 def write_simulation_bag(result: SimulationResult, path: str | os.PathLike[str],
                          storage: str = "mcap", control_period_ns: int | None = None,
-                         topics: Iterable[str] | None = None) -> dict[str, int]:
+                         topics: Iterable[str] | None = None,
+                         namespace: str = "") -> dict[str, int]:
     """Write the topics the running system publishes for the offline ``result``.
 
     Row ``k`` of ``result`` becomes the messages stamped ``t_k = k * period`` (ns) of
@@ -340,7 +392,9 @@ def write_simulation_bag(result: SimulationResult, path: str | os.PathLike[str],
     control_period_ns : int, optional
         Period in ns; by default from ``result.t``.
     topics : iterable of str, optional
-        Only these topics (default: all).
+        Only these topics (default: all), by full name.
+    namespace : str
+        The arm's namespace (default: the root).
 
     Returns
     -------
@@ -352,7 +406,10 @@ def write_simulation_bag(result: SimulationResult, path: str | os.PathLike[str],
     if control_period_ns is None:
         control_period_ns = int(round((result.t[1] - result.t[0]) * 1e9)) if n_rows > 1 else 1
     names = list(result.joint_names)
-    plan = _simulation_topics(names)
+    run = RunTopics(namespace, {j: topic_names.controller_state_name(j, namespace)
+                                for j in names})
+    plan = {name: topic.type_name
+            for name, topic in topic_names.run_topics(names, namespace).items()}
     if topics is not None:
         wanted = set(topics)
         plan = {t: m for t, m in plan.items() if t in wanted}
@@ -364,7 +421,7 @@ def write_simulation_bag(result: SimulationResult, path: str | os.PathLike[str],
                  for t, m in plan.items()}
         for k in range(n_rows):
             stamp = k * control_period_ns
-            for topic, data in _step_messages(factory, result, k, stamp, names):
+            for topic, data in _step_messages(factory, result, k, stamp, names, run):
                 if topic in conns:
                     writer.write(conns[topic], stamp, data)
                     counts[topic] += 1
@@ -373,7 +430,7 @@ def write_simulation_bag(result: SimulationResult, path: str | os.PathLike[str],
             stamp = n_rows * control_period_ns
             state = "diverged" if result.diverged_at_s is not None else "finished"
             writer.write(conns[DIAGNOSTICS_TOPIC], stamp, factory.diagnostics(
-                stamp, "plant_sim", {"state": state, "final_step": str(n_rows)}))
+                stamp, run.plant_status()[0], {"state": state, "final_step": str(n_rows)}))
             counts[DIAGNOSTICS_TOPIC] += 1
     return counts
 
@@ -389,45 +446,33 @@ def _closing_writer(path: str | os.PathLike[str], storage: str) -> Iterator[Writ
     writer.close()
 
 
-def _simulation_topics(names: Sequence[str]) -> dict[str, str]:
-    plan = {"/clock": CLOCK_TYPE, JOINT_STATES_TOPIC: JOINT_STATE_TYPE,
-            APPLIED_EFFORT_TOPIC: JOINT_STATE_TYPE, DISTURBANCE_TOPIC: JOINT_STATE_TYPE,
-            DIAGNOSTICS_TOPIC: DIAGNOSTICS_TYPE}
-    for name in names:
-        plan[joint_topic(name, "joint_state")] = JOINT_STATE_TYPE
-        plan[joint_topic(name, "reference")] = TRAJECTORY_TYPE
-        plan[joint_topic(name, "effort")] = JOINT_STATE_TYPE
-        plan[joint_topic(name, "controller_state")] = JOINT_STATE_TYPE
-    return plan
-
-
 def _step_messages(factory: MessageFactory, result: SimulationResult, k: int, stamp: int,
-                   names: Sequence[str]) -> Iterator[tuple[str, bytes]]:
+                   names: Sequence[str], run: RunTopics) -> Iterator[tuple[str, bytes]]:
     previous_applied = result.applied_effort[k - 1] if k > 0 else np.zeros(len(names))
-    yield "/clock", factory.clock(stamp)
-    yield JOINT_STATES_TOPIC, factory.joint_state(stamp, names, result.theta[k],
-                                                  result.thetadot[k], previous_applied)
+    yield run.name(topic_names.CLOCK.name), factory.clock(stamp)
+    yield run.joint_states, factory.joint_state(stamp, names, result.theta[k],
+                                                result.thetadot[k], previous_applied)
     for j, name in enumerate(names):
-        yield joint_topic(name, "joint_state"), factory.joint_state(
+        yield run.name(topic_names.joint_state(name).name), factory.joint_state(
             stamp, [name], [result.theta[k, j]], [result.thetadot[k, j]],
             [previous_applied[j]])
         # The offline result keeps no reference acceleration; K_f's input is not needed
         # to read a run back, so zero stands in.
-        yield joint_topic(name, "reference"), factory.trajectory(
+        yield run.reference(name), factory.trajectory(
             stamp, [name], [(0, [result.theta_r[k, j]], [result.thetadot_r[k, j]], [0.0])])
     for j, name in enumerate(names):
-        yield joint_topic(name, "effort"), factory.joint_state(
+        yield run.effort(name), factory.joint_state(
             stamp, [name], effort=[result.effort[k, j]])
         e = result.theta_r[k, j] - result.theta[k, j]
         edot = result.thetadot_r[k, j] - result.thetadot[k, j]
         values = [e, edot, result.r[k, j], result.k_i[k, j], result.k_p[k, j],
                   result.k_d[k, j], result.k_f[k, j], result.effort[k, j], 0.0]
-        yield joint_topic(name, "controller_state"), factory.joint_state(
+        yield run.controller_states[name], factory.joint_state(
             stamp, CONTROLLER_STATE_FIELDS, position=values)
-    yield APPLIED_EFFORT_TOPIC, factory.joint_state(stamp, names,
-                                                    effort=result.applied_effort[k])
-    yield DISTURBANCE_TOPIC, factory.joint_state(stamp, names,
-                                                 effort=result.external_torque[k])
+    yield run.applied_effort, factory.joint_state(stamp, names,
+                                                  effort=result.applied_effort[k])
+    yield run.disturbance, factory.joint_state(stamp, names,
+                                               effort=result.external_torque[k])
 
 
 # ----------------------------------------------------------------------------- reindex
@@ -690,30 +735,59 @@ def _reference_table(messages: Sequence[tuple[int, Any]], joint: str
     return table
 
 
-def _run_topics(names: Sequence[str]) -> list[str]:
-    leaves = ("effort", "reference", "controller_state")
-    system = [JOINT_STATES_TOPIC, APPLIED_EFFORT_TOPIC, DISTURBANCE_TOPIC, DIAGNOSTICS_TOPIC]
-    return system + [joint_topic(n, leaf) for n in names for leaf in leaves]
+def _run_topic_names(names: Sequence[str], run: RunTopics) -> list[str]:
+    system = [run.joint_states, run.applied_effort, run.disturbance, DIAGNOSTICS_TOPIC]
+    return system + [t for n in names for t in (run.effort(n), run.reference(n),
+                                                run.controller_states[n])]
 
 
-def _joint_names(path: Path) -> tuple[str, ...]:
+def find_arm(path: Path, namespace: str | None = None) -> tuple[RunTopics, tuple[str, ...]]:
+    """The arm whose run the bag holds: its topics and its joint names (from its
+    ``joint_states``). ``namespace`` chooses one where the bag holds several.
+
+    Raises
+    ------
+    BagError
+        No arm, several and none chosen, the chosen one missing, or a damaged bag.
+    """
     with open_bag(path) as reader:
         present = sorted(reader.topics)
-        connections = [c for c in reader.connections if c.topic == JOINT_STATES_TOPIC]
-        if not connections:
-            raise BagError(f"bag {path} has no {JOINT_STATES_TOPIC} topic, so it is not the "
-                           f"bag of a run (topics: {', '.join(present) or 'none'})")
+        found = arm_namespaces(present)
+        if namespace is not None:
+            wanted = topic_names.normalize_namespace(namespace)
+            if wanted not in found:
+                raise BagError(f"bag {path} has no arm in namespace {wanted or '/'!r} (arms: "
+                               f"{', '.join(ns or '/' for ns in found) or 'none'})")
+            found = [wanted]
+        if not found:
+            raise BagError(f"bag {path} has no joint_states topic, so it is not the bag of a "
+                           f"run (topics: {', '.join(present) or 'none'})")
+        if len(found) > 1:
+            raise BagError(f"bag {path} holds the runs of several arms "
+                           f"({', '.join(ns or '/' for ns in found)}): choose one (namespace)")
+        ns = found[0]
+        run = RunTopics(ns, {})
+        connections = [c for c in reader.connections if c.topic == run.joint_states]
         try:
             for connection, _, raw in reader.messages(connections=connections):
-                return tuple(reader.deserialize(raw, connection.msgtype).name)
+                names = tuple(reader.deserialize(raw, connection.msgtype).name)
+                break
+            else:
+                raise BagError(f"bag {path}: {run.joint_states} holds no message")
+        except BagError:
+            raise
         except Exception as exc:  # a damaged chunk surfaces as any of several errors
             raise BagError(f"bag {path} is truncated or corrupt: "
                            f"{type(exc).__name__}: {exc}") from None
-    raise BagError(f"bag {path}: {JOINT_STATES_TOPIC} holds no message")
+    for joint in names:
+        candidates = controller_state_candidates(joint, ns)
+        run.controller_states[joint] = next((c for c in candidates if c in present),
+                                            candidates[0])
+    return run, names
 
 
-def read_run(bag_path: str | os.PathLike[str], scenario: str | None = None
-             ) -> SimulationResult:
+def read_run(bag_path: str | os.PathLike[str], scenario: str | None = None,
+             namespace: str | None = None) -> SimulationResult:
     """Read the bag of a run into a ``SimulationResult`` (one row per control step).
 
     Joint names come from ``/joint_states``. A row is a ``/joint_states`` stamp ``t_k``
@@ -747,35 +821,36 @@ def read_run(bag_path: str | os.PathLike[str], scenario: str | None = None
         Missing topics, no common step, truncated or corrupt bag.
     """
     path = Path(bag_path)
-    names = _joint_names(path)
-    messages = read_messages(path, _run_topics(names))
-    states = _by_stamp(messages[JOINT_STATES_TOPIC], JOINT_STATES_TOPIC)
-    efforts = {name: _answered_efforts(path, messages, name) for name in names}
+    run, names = find_arm(path, namespace)
+    messages = read_messages(path, _run_topic_names(names, run))
+    states = _by_stamp(messages[run.joint_states], run.joint_states)
+    efforts = {name: _answered_efforts(path, messages, name, run) for name in names}
     stamps = sorted(s for s in states if all(s in efforts[n] for n in names))
     if not stamps:
-        raise BagError(f"bag {path}: no {JOINT_STATES_TOPIC} stamp has an effort of every "
+        raise BagError(f"bag {path}: no {run.joint_states} stamp has an effort of every "
                        "joint; were the controllers running?")
     unanswered = len(states) - len(stamps)
     if unanswered > 1:
         LOGGER.warning("%d states in %s had no effort of every joint and were left out",
                        unanswered, path)
-    columns = _run_columns(path, names, messages, states, efforts, stamps)
+    columns = _run_columns(path, names, messages, states, efforts, stamps, run)
     named = scenario or read_custom_data(path).get(SCENARIO_KEY)
     times = step_times_s(stamps)
     return SimulationResult(scenario=named or path.name, joint_names=names, t=times,
                             event_times=event_times_of(named) if named else [],
-                            diverged_at_s=_diverged_at(messages[DIAGNOSTICS_TOPIC], stamps),
+                            diverged_at_s=_diverged_at(messages[DIAGNOSTICS_TOPIC], stamps,
+                                                       run.plant_status()),
                             **columns)
 
 
-def _answered_efforts(path: Path, messages: Mapping[str, list], name: str
+def _answered_efforts(path: Path, messages: Mapping[str, list], name: str, run: RunTopics
                       ) -> dict[int, float]:
-    """A joint controller's effort (N m) by the stamp it answers: its ``/<joint>/effort``,
-    else the ``effort`` entry of its ``/<joint>/controller_state`` at that stamp, which
-    it publishes with the same value. A recorder that fell behind a realtime loop loses
-    the first (its writer keeps 100 samples) and keeps the second (its writer can keep
-    the whole run, ``record_depth``)."""
-    topic, ctrl_topic = joint_topic(name, "effort"), joint_topic(name, "controller_state")
+    """A joint controller's effort (N m) by the stamp it answers: its ``<joint>/effort``,
+    else the ``effort`` entry of its controller state at that stamp, which it publishes
+    with the same value. A recorder that fell behind a realtime loop loses the first (its
+    writer keeps 100 samples) and keeps the second (its writer can keep the whole run,
+    ``record_depth``)."""
+    topic, ctrl_topic = run.effort(name), run.controller_states[name]
     if not messages[topic]:
         raise BagError(f"bag {path} has no messages on {topic}: no controller of joint "
                        f"{name!r} was recorded")
@@ -791,12 +866,15 @@ def _answered_efforts(path: Path, messages: Mapping[str, list], name: str
     return {**from_state, **answers}
 
 
-def _diverged_at(diagnostics: Sequence[tuple[int, Any]], stamps: Sequence[int]
-                 ) -> float | None:
-    """When the plant declared divergence (its ``/diagnostics`` ``state: diverged`` with
-    ``final_step``), in s as the offline runner counts it; None if it did not."""
+def _diverged_at(diagnostics: Sequence[tuple[int, Any]], stamps: Sequence[int],
+                 plant_names: Sequence[str]) -> float | None:
+    """When the arm's plant (its status named one of ``plant_names``) declared divergence
+    (its ``/diagnostics`` ``state: diverged`` with ``final_step``), in s as the offline
+    runner counts it; None if it did not."""
     for _, msg in diagnostics:
         for status in msg.status:
+            if status.name not in plant_names:
+                continue
             values = {kv.key: kv.value for kv in status.values}
             if values.get("state") != "diverged" or "final_step" not in values:
                 continue
@@ -837,18 +915,18 @@ def event_times_of(scenario_name: str) -> list[tuple[float, str]]:
 
 def _run_columns(path: Path, names: Sequence[str], messages: Mapping[str, list],
                  states: Mapping[int, Any], efforts: Mapping[str, Mapping[int, float]],
-                 stamps: Sequence[int]) -> dict[str, np.ndarray]:
+                 stamps: Sequence[int], run: RunTopics) -> dict[str, np.ndarray]:
     shape = (len(stamps), len(names))
     cols = {c: np.full(shape, math.nan) for c in (
         "theta_r", "theta", "thetadot_r", "thetadot", "effort", "applied_effort",
         "external_torque", "r", "k_i", "k_p", "k_d", "k_f")}
     ordered_states = sorted(states)
     next_state = dict(zip(ordered_states, ordered_states[1:]))
-    applied = _by_stamp(messages[APPLIED_EFFORT_TOPIC], APPLIED_EFFORT_TOPIC)
-    disturbance = _by_stamp(messages[DISTURBANCE_TOPIC], DISTURBANCE_TOPIC)
+    applied = _by_stamp(messages[run.applied_effort], run.applied_effort)
+    disturbance = _by_stamp(messages[run.disturbance], run.disturbance)
     for j, name in enumerate(names):
-        refs = _reference_table(messages[joint_topic(name, "reference")], name)
-        ctrl_topic = joint_topic(name, "controller_state")
+        refs = _reference_table(messages[run.reference(name)], name)
+        ctrl_topic = run.controller_states[name]
         ctrl = _by_stamp(messages[ctrl_topic], ctrl_topic)
         for k, stamp in enumerate(stamps):
             state = states[stamp]
@@ -875,7 +953,7 @@ def _run_columns(path: Path, names: Sequence[str], messages: Mapping[str, list],
         missing = int(np.count_nonzero(np.isnan(cols["theta_r"][:, j])))
         if missing:
             raise BagError(f"bag {path}: {missing} of {len(stamps)} steps of joint {name!r} "
-                           f"have neither a {joint_topic(name, 'reference')} point nor a "
+                           f"have neither a {run.reference(name)} point nor a "
                            f"{ctrl_topic} sample")
     return cols
 

@@ -72,6 +72,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
     parser.add_argument("--timeout", type=seconds, default=300.0,
                         help="wall-time bound of the run, s")
+    parser.add_argument("--namespace", default="", metavar="NS",
+                        help="run the arm's nodes under this ROS namespace (e.g. arm1: "
+                        "/arm1/joint_states, /arm1/clock); several arms can share a domain")
     parser.add_argument("--realtime-priority", type=int, default=0, metavar="N",
                         help="SCHED_FIFO priority (1-98) of the plant and controller "
                         "processes, for --timing-mode realtime (default 0: none)")
@@ -109,7 +112,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         stop.install()
         bringup = BringUp(scenario, args.out, args.timing_mode, not args.no_bag,
                           args.storage, args.timeout, realtime_priority=args.realtime_priority,
-                          stop_signal=lambda: stop.signum)
+                          stop_signal=lambda: stop.signum, namespace=args.namespace)
     except (ValueError, FileNotFoundError) as refused_input:
         parser.error(str(refused_input).strip("'\""))
     started = time.monotonic()

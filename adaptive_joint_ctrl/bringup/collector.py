@@ -1,5 +1,7 @@
-"""The bring-up's collector: a node that takes every per-step topic of a run into a
-``RunRecord``, and the time series rebuilt from it.
+"""The bring-up's collector: a node that takes every per-step topic of one arm's run into
+a ``RunRecord``, and the time series rebuilt from it. It sits in the arm's namespace, so
+the arm's relative names are its own; of the global ``/diagnostics`` it takes only the
+statuses of its arm's nodes.
 """
 
 from __future__ import annotations
@@ -15,23 +17,12 @@ from rclpy.task import Future
 from std_srvs.srv import Trigger
 
 from adaptive_joint_ctrl.bags.bag_io import step_times_s
+from adaptive_joint_ctrl.core.reference import ReferenceSample
 from adaptive_joint_ctrl.core.scenario import Scenario
 from adaptive_joint_ctrl.core.simulation import SimulationResult
-from adaptive_joint_ctrl.interface import conversions
-from adaptive_joint_ctrl.interface.conversions import (
-    BadInput,
-    DiagnosticArray,
-    JointState,
-    JointTrajectory,
-)
-from adaptive_joint_ctrl.interface.parameters import (
-    PLANT_NODE,
-)
-from adaptive_joint_ctrl.interface.topics import (
-    default_qos,
-    reference_qos,
-    telemetry_qos,
-)
+from adaptive_joint_ctrl.interface import conversions, topics
+from adaptive_joint_ctrl.interface.conversions import BadInput, JointState
+from adaptive_joint_ctrl.runtime.endpoints import subscription
 
 GAIN_FIELDS = ("r", "k_i", "k_p", "k_d", "k_f")
 
@@ -46,7 +37,8 @@ class RunRecord:
     disturbance: dict[int, dict[str, float]] = field(default_factory=dict)
     efforts: dict[str, dict[int, float]] = field(default_factory=dict)
     controller: dict[str, dict[int, dict[str, float]]] = field(default_factory=dict)
-    references: dict[str, conversions.ReferenceHorizon] = field(default_factory=dict)
+    # Every point of every chunk of the reference streams, by joint and time.
+    references: dict[str, dict[int, ReferenceSample]] = field(default_factory=dict)
     plant_state: str = ""
     plant_final_step: int = -1
     plant_diagnostics: dict[str, str] = field(default_factory=dict)
@@ -86,7 +78,7 @@ class RunRecord:
         bridged = sum(int(self.plant_diagnostics.get(key, "0"))
                       for key in ("safe_actions", "deadline_misses"))
         if sum(map(len, unanswered.values())) > bridged:
-            gaps.update({f"/{j}/controller_state": v for j, v in unanswered.items()})
+            gaps.update({topics.controller_state_name(j): v for j, v in unanswered.items()})
         return "; ".join(f"{len(v)} of {len(stamps)} steps on {topic} (first at "
                          f"{v[0] / 1e9:.3f} s)" for topic, v in gaps.items() if v)
 
@@ -106,7 +98,7 @@ def result_from_record(record: RunRecord, scenario: Scenario) -> SimulationResul
     for row, stamp in enumerate(stamps):
         state = record.states[stamp]
         for j, joint in enumerate(names):
-            ref = record.references[joint].lookup(stamp) if joint in record.references else None
+            ref = record.references.get(joint, {}).get(stamp)
             if ref is not None:
                 columns["theta_r"][row, j] = ref.position
                 columns["thetadot_r"][row, j] = ref.velocity
@@ -146,8 +138,11 @@ class RunCollector(Node):
     """
 
     def __init__(self, joint_names: Sequence[str], period_ns: int,
-                 plant_node: str = PLANT_NODE, n_steps: int = 0, **kwargs: Any) -> None:
-        super().__init__("run_collector", **kwargs)
+                 plant_node: str = topics.PLANT_NODE, n_steps: int = 0,
+                 controller_states: dict[str, str] | None = None, namespace: str = "",
+                 **kwargs: Any) -> None:
+        self.ns = topics.normalize_namespace(namespace)
+        super().__init__(topics.COLLECTOR_NODE, namespace=self.ns or "/", **kwargs)
         self.record = RunRecord(tuple(joint_names))
         self.period_ns = period_ns
         self.done = Future()
@@ -157,37 +152,38 @@ class RunCollector(Node):
         self.reported_since_end: set[str] = set()
         # (handler, serialized JointState) in arrival order, until decoded.
         self.undecoded: list[tuple[Callable[[JointState], None], bytes]] = []
-        qos = telemetry_qos()
-        qos.depth = max(qos.depth, n_steps + 1)
+        depth = max(topics.TELEMETRY_DEPTH, n_steps + 1)
+        states = controller_states or {
+            j: topics.controller_state_name(j).lstrip("/") for j in joint_names}
         self.subs = [
-            self._per_step("/joint_states", self._on_states, qos),
-            self._per_step("/applied_effort",
-                           lambda m: self._on_efforts(m, self.record.applied), qos),
-            self._per_step("/disturbance",
-                           lambda m: self._on_efforts(m, self.record.disturbance), qos),
-            self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics,
-                                     default_qos()),
+            self._per_step(topics.JOINT_STATES, self._on_states, depth),
+            self._per_step(topics.APPLIED_EFFORT,
+                           lambda m: self._on_efforts(m, self.record.applied), depth),
+            self._per_step(topics.DISTURBANCE,
+                           lambda m: self._on_efforts(m, self.record.disturbance), depth),
+            subscription(self, topics.DIAGNOSTICS, self._on_diagnostics),
         ]
         for joint in joint_names:
             self.subs += [
-                self._per_step(f"/{joint}/effort", lambda m, j=joint: self._on_effort(j, m),
-                               qos),
-                self._per_step(f"/{joint}/controller_state",
-                               lambda m, j=joint: self._on_controller(j, m), qos),
-                self.create_subscription(JointTrajectory, f"/{joint}/reference",
-                                         lambda m, j=joint: self._on_reference(j, m),
-                                         reference_qos()),
+                self._per_step(topics.effort(joint), lambda m, j=joint: self._on_effort(j, m),
+                               depth),
+                self._per_step(topics.CONTROLLER_STATE,
+                               lambda m, j=joint: self._on_controller(j, m), depth,
+                               name=states[joint]),
+                subscription(self, topics.reference(joint),
+                             lambda m, j=joint: self._on_reference(j, m)),
             ]
-        self.start_client = self.create_client(Trigger, f"/{plant_node}/start")
+        self.start_client = self.create_client(Trigger, f"{plant_node}/start")
 
-    def _per_step(self, topic: str, handler: Callable[[JointState], None], qos: Any) -> Any:
-        return self.create_subscription(JointState, topic,
-                                        lambda data: self._take(handler, data), qos, raw=True)
+    def _per_step(self, topic: topics.Topic, handler: Callable[[JointState], None],
+                  depth: int, name: str | None = None) -> Any:
+        return subscription(self, topic, lambda data: self._take(handler, data),
+                            depth=depth, name=name, raw=True)
 
     def unmatched(self) -> list[str]:
         """Topics of the run (all but ``/diagnostics``) without a matched publisher."""
         return [sub.topic_name for sub in self.subs
-                if sub.topic_name != "/diagnostics" and sub.get_publisher_count() == 0]
+                if sub.topic_name != topics.DIAGNOSTICS.name and sub.get_publisher_count() == 0]
 
     def all_matched(self) -> bool:
         return not self.unmatched()
@@ -247,18 +243,31 @@ class RunCollector(Node):
             return
         self.record.controller[joint][stamp] = values
 
-    def _on_reference(self, joint: str, msg: JointTrajectory) -> None:
+    def _on_reference(self, joint: str, msg: conversions.JointTrajectory) -> None:
         try:
-            self.record.references[joint] = conversions.parse_reference(msg, joint)
+            trajectory = conversions.parse_trajectory(msg, joint)
         except BadInput:
             self.bad_messages += 1
+            return
+        self.record.references.setdefault(joint, {}).update(trajectory.points)
 
-    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+    def _own_node(self, status_name: str) -> str | None:
+        """The node name of a status of this arm's nodes, else None (another arm's)."""
+        prefix = f"{self.ns}/"
+        if not status_name.startswith(prefix):
+            return None
+        node = status_name[len(prefix):]
+        return None if "/" in node else node
+
+    def _on_diagnostics(self, msg: conversions.DiagnosticArray) -> None:
         for name, (_level, _message, values) in conversions.parse_diagnostics(msg).items():
-            self.record.node_diagnostics[name] = values
+            node = self._own_node(name)
+            if node is None:
+                continue
+            self.record.node_diagnostics[node] = values
             if self.record.plant_state:
-                self.reported_since_end.add(name.lstrip("/"))
-            if name.lstrip("/") == self._plant_name:
+                self.reported_since_end.add(node)
+            if node == self._plant_name:
                 self.record.plant_diagnostics = values
                 if values.get("state") in ("finished", "diverged"):
                     self.record.plant_state = values["state"]

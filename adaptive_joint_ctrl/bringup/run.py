@@ -2,7 +2,8 @@
 
 It writes the scenario's ROS params file, starts ``reference_generator``, one
 ``joint_controller`` per joint and ``plant_sim`` as separate OS processes (and
-``bag_record`` unless told not to), waits for discovery, starts the plant, collects what
+``bag_record`` unless told not to), all in the run's namespace (``interface/system.py``),
+waits for discovery, activates the managed controllers, starts the plant, collects what
 travels on the topics until the plant reports the end of the run, stops every process,
 and rebuilds a ``SimulationResult`` from the messages. See docs/ros_interface.md.
 """
@@ -15,6 +16,8 @@ from pathlib import Path
 
 import rclpy
 import rclpy.experimental
+from lifecycle_msgs.msg import State, Transition
+from lifecycle_msgs.srv import ChangeState, GetState
 from rclpy.context import Context
 from std_srvs.srv import Trigger
 
@@ -29,13 +32,15 @@ from adaptive_joint_ctrl.bringup.supervision import (
     start_child,
     stop_children,
     system_commands,
+    system_nodes,
 )
 from adaptive_joint_ctrl.core.scenario import Scenario
 from adaptive_joint_ctrl.core.simulation import SimulationResult
-from adaptive_joint_ctrl.interface.parameters import reference_points_refusal
+from adaptive_joint_ctrl.interface import topics
 from adaptive_joint_ctrl.interface.params_files import write_params_file
+from adaptive_joint_ctrl.interface.system import NodeLaunch
+from adaptive_joint_ctrl.interface.topics import RECORDER_NODE
 from adaptive_joint_ctrl.nodes.bag_record import MATCHED_LINE
-from adaptive_joint_ctrl.nodes.bag_record import NODE_NAME as RECORDER_NODE
 from adaptive_joint_ctrl.runtime import scheduling
 from adaptive_joint_ctrl.runtime.node_process import release_context
 
@@ -78,13 +83,63 @@ def call_trigger(executor, client, attempts: int = 5, attempt_timeout_s: float =
     (each side of discovery completes on its own), and that response is lost, so one
     unanswered call is retried rather than waited on.
     """
+    return call_service(executor, client, Trigger.Request(), attempts, attempt_timeout_s)
+
+
+def call_service(executor, client, request, attempts: int = 5,
+                 attempt_timeout_s: float = 2.0):
+    """The response to ``request``, sent up to ``attempts`` times; ``None`` if none came
+    (only for a request that may safely be repeated)."""
     for _ in range(attempts):
-        future = client.call_async(Trigger.Request())
+        future = client.call_async(request)
         executor.spin_until_future_complete(future, timeout_sec=attempt_timeout_s)
         if future.done():
             return future.result()
         client.remove_pending_request(future)
     return None
+
+
+def activate_managed_node(executor, node, name: str, timeout_s: float = 30.0) -> None:
+    """Take the lifecycle node ``name`` (relative to ``node``'s namespace) to ``active``,
+    as ros2_control's spawner does: configure if unconfigured, then activate.
+
+    Every step reads the state first, so a transition whose answer was lost (a server can
+    answer before it matched the client's reader) is never requested twice.
+
+    Raises
+    ------
+    RuntimeError
+        If the node refuses a transition or does not answer.
+    """
+    get = node.create_client(GetState, f"{name}/get_state")
+    change = node.create_client(ChangeState, f"{name}/change_state")
+    try:
+        deadline = time.monotonic() + timeout_s
+        while not (get.service_is_ready() and change.service_is_ready()):
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"{name}'s lifecycle services did not appear")
+            executor.spin_once(timeout_sec=CHILD_CHECK_S)
+        next_transition = {State.PRIMARY_STATE_UNCONFIGURED: Transition.TRANSITION_CONFIGURE,
+                           State.PRIMARY_STATE_INACTIVE: Transition.TRANSITION_ACTIVATE}
+        for _ in range(6):
+            answer = call_service(executor, get, GetState.Request())
+            if answer is None:
+                raise RuntimeError(f"{name} did not answer get_state")
+            state = answer.current_state
+            if state.id == State.PRIMARY_STATE_ACTIVE:
+                return
+            if state.id not in next_transition:
+                raise RuntimeError(f"{name} is {state.label!r}: it cannot be activated")
+            request = ChangeState.Request()
+            request.transition.id = next_transition[state.id]
+            result = call_service(executor, change, request, attempts=1, attempt_timeout_s=5.0)
+            if result is not None and not result.success:
+                raise RuntimeError(f"{name} refused the transition from {state.label!r}; "
+                                   "see its log")
+        raise RuntimeError(f"{name} did not become active")
+    finally:
+        node.destroy_client(get)
+        node.destroy_client(change)
 
 
 # --- the run -------------------------------------------------------------------------
@@ -110,9 +165,11 @@ class BringUp:
     def __init__(self, scenario: Scenario, out_dir: Path, timing_mode: str = "lockstep",
                  record_bag: bool = True, storage: str = "mcap", timeout_s: float = 300.0,
                  log=print, realtime_priority: int = 0,
-                 stop_signal: Callable[[], int | None] = lambda: None) -> None:
+                 stop_signal: Callable[[], int | None] = lambda: None,
+                 namespace: str = "") -> None:
         self.scenario = scenario
         self.stop_signal = stop_signal
+        self.namespace = topics.normalize_namespace(namespace)
         self.out_dir = Path(out_dir)
         self.timing_mode = timing_mode
         self.record_bag = record_bag
@@ -121,10 +178,6 @@ class BringUp:
         self.log = log
         if realtime_priority and timing_mode != "realtime":
             raise ValueError(LOCKSTEP_PRIORITY_REFUSAL)
-        too_long = reference_points_refusal(scenario.timing.duration_s,
-                                            scenario.timing.control_period_s)
-        if too_long:
-            raise ValueError(f"scenario {scenario.name}: {too_long}")
         if not 0 <= realtime_priority <= scheduling.MAX_PRIORITY:
             raise ValueError(f"--realtime-priority must be 0 to {scheduling.MAX_PRIORITY}")
         self.realtime_priority = realtime_priority
@@ -157,7 +210,7 @@ class BringUp:
                 collector = RunCollector(self.scenario.joint_names,
                                          self.scenario.timing.control_period_ns,
                                          n_steps=self.scenario.timing.n_steps,
-                                         context=context)
+                                         namespace=self.namespace, context=context)
             nodes.append(collector)
             executor = rclpy.experimental.EventsExecutor(context=context)
             executor.add_node(collector)
@@ -175,8 +228,8 @@ class BringUp:
         if self.record_bag and bag_exe is None:
             self.log("bag_record is not installed: this run is not recorded")
         extra = 1 + (1 if bag_exe else 0)
-        commands = system_commands(self.scenario, params_file, self.timing_mode, extra,
-                                   self.realtime_priority)
+        nodes = system_nodes(self.scenario, self.timing_mode, extra, self.realtime_priority)
+        commands = system_commands(nodes, params_file, self.namespace)
         # All at once: each new participant was seen ~3 s after the one before, one
         # announcement period of Fast DDS, so starting them one by one cost ~3 s a node.
         for name, command in commands:
@@ -187,10 +240,16 @@ class BringUp:
             self.children.append(start_child(RECORDER_NODE, self._recorder_command(bag_exe),
                                              self.out_dir / "logs", self._child_env))
 
+        ns = self.namespace or "/"
+
         def absent() -> list[str]:
-            return sorted({name for name, _ in commands} - set(collector.get_node_names()))
+            present = {name for name, namespace in collector.get_node_names_and_namespaces()
+                       if namespace == ns}
+            return sorted({name for name, _ in commands} - present)
         self._spin_until(executor, lambda: not absent(), 60.0, "every node in the graph",
                          lambda: f"(missing: {absent()})")
+        # Active controllers offer their efforts and states: then every topic can match.
+        self._activate_controllers(executor, collector, nodes)
         self._spin_until(executor, collector.all_matched, 60.0, "discovery of every node",
                          lambda: f"unmatched: {collector.unmatched()}")
         if bag_exe:
@@ -203,6 +262,13 @@ class BringUp:
                          self.timeout_s, "the plant's report of the end of the run")
         self._wait_for_record(executor, collector)
         self._wait_for_final_diagnostics(executor, collector, [n for n, _ in commands])
+
+    def _activate_controllers(self, executor, collector: RunCollector,
+                              nodes: list[NodeLaunch]) -> None:
+        for node in nodes:
+            if node.managed:
+                self._check_children(f"{node.name}'s activation")
+                activate_managed_node(executor, collector, node.name)
 
     def _wait_for_final_diagnostics(self, executor, collector: RunCollector,
                                     names: list[str]) -> None:
@@ -235,19 +301,24 @@ class BringUp:
 
     def _recorder_command(self, bag_exe: str) -> list[str]:
         sim_time = "true" if self.timing_mode == "lockstep" else "false"
-        # The scenario's name in the bag lets bag_analyze label it and mark its events.
+        ns = ["-r", f"__ns:={self.namespace}"] if self.namespace else []
+        # The scenario's name in the bag lets bag_analyze label it and mark its events;
+        # the run's topics only, so that another arm on the domain is not recorded.
         return [bag_exe, "--output", str(self.out_dir / "bag"), "--storage", self.storage,
                 "--custom-data", f"{SCENARIO_KEY}={self.scenario.name}",
-                "--ros-args", "-p", f"use_sim_time:={sim_time}"]
+                "--topics", *recorded_topics(self.scenario.joint_names, self.namespace),
+                "--ros-args", *ns, "-r", "{}:={}".format(*topics.CLOCK_REMAP),
+                "-p", f"use_sim_time:={sim_time}"]
 
     def _wait_for_recorder(self, executor, collector: RunCollector) -> None:
         """Until the recorder subscribes to every topic of the run and each of its readers
         has matched a publisher."""
-        topics = recorded_topics(self.scenario.joint_names)
+        run_topics = recorded_topics(self.scenario.joint_names, self.namespace)
+        ns = self.namespace or "/"
 
         def unsubscribed() -> list[str]:
-            return [t for t in topics if not any(
-                info.node_name == RECORDER_NODE
+            return [t for t in run_topics if not any(
+                info.node_name == RECORDER_NODE and info.node_namespace == ns
                 for info in collector.get_subscriptions_info_by_topic(t))]
         self._spin_until(executor, lambda: not unsubscribed(), 30.0,
                          "bag_record's subscriptions", lambda: f"(missing: {unsubscribed()})")
@@ -255,7 +326,7 @@ class BringUp:
 
         def unmatched() -> list[str]:
             text = log.read_text(encoding="utf-8", errors="replace")
-            return [t for t in topics if MATCHED_LINE.format(topic=t) not in text]
+            return [t for t in run_topics if MATCHED_LINE.format(topic=t) not in text]
         # The publishers see the recorder's readers (above) before the readers may see
         # them; what is published in between would be lost (bag_record.MATCHED_LINE).
         self._spin_until(executor, lambda: not unmatched(), 30.0,

@@ -16,14 +16,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from adaptive_joint_ctrl.core.scenario import Scenario
-from adaptive_joint_ctrl.interface.parameters import (
-    PLANT_NODE,
-    REFERENCE_NODE,
-    controller_node_name,
-)
+from adaptive_joint_ctrl.interface.system import NodeLaunch, arm_nodes, ros_arguments
 from adaptive_joint_ctrl.interface.topics import (
     MAX_RECORD_DEPTH,
+    PACKAGE,
     TELEMETRY_DEPTH,
+    run_topics,
 )
 
 # How often a wait checks that the children still run, s.
@@ -41,10 +39,17 @@ KILL_WAIT_S = 2.0
 
 
 def executable(name: str) -> str | None:
-    """An installed console script: next to this Python first, then on PATH."""
-    local = Path(sys.executable).parent / name
-    if local.is_file():
-        return str(local)
+    """An installed executable of the package: in ``lib/adaptive_joint_ctrl`` of each
+    ``AMENT_PREFIX_PATH`` prefix first (where ``colcon build`` installs it and
+    ``ros2 run`` looks: a sourced workspace wins, as for ``ros2 run``), then next to this
+    Python (a venv), then on ``PATH``."""
+    candidates = [Path(prefix) / "lib" / PACKAGE / name
+                  for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)
+                  if prefix]
+    candidates.append(Path(sys.executable).parent / name)
+    for path in candidates:
+        if path.is_file() and os.access(path, os.X_OK):
+            return str(path)
     return shutil.which(name)
 
 
@@ -132,44 +137,38 @@ def stop_children(children: Sequence[Child]) -> dict[str, int | None]:
     return {child.name: child.process.poll() for child in children}
 
 
-def node_command(exe: str, node_name: str, params_file: Path,
-                 extra: Sequence[str] = ()) -> list[str]:
-    return [exe, "--ros-args", "-r", f"__node:={node_name}", "--params-file",
-            str(params_file), *extra]
+def system_nodes(scenario: Scenario, timing_mode: str, extra_subscribers: int,
+                 realtime_priority: int = 0) -> list[NodeLaunch]:
+    """The arm's nodes (``interface.system.arm_nodes``) with the bring-up's overrides.
 
-
-def system_commands(scenario: Scenario, params_file: Path, timing_mode: str,
-                    extra_subscribers: int, realtime_priority: int = 0
-                    ) -> list[tuple[str, list[str]]]:
-    """``(name, command)`` of the reference generator, controllers and plant.
-
-    ``realtime_priority`` (``SCHED_FIFO``, 0 for none) goes to the processes of the loop,
-    the controllers and the plant; the reference generator only latches its horizons.
-    A realtime run's record
-    writers keep the whole run (``record_depth``): see ``realtime_record_depth``.
+    The controllers start unconfigured: the bring-up activates them (``autostart``
+    false). The plant steps only on ``~/start``. ``realtime_priority`` (``SCHED_FIFO``, 0
+    for none) goes to the processes of the loop, the controllers and the plant; the
+    reference generator only keeps its stream ahead. A realtime run's record writers keep
+    the whole run (``record_depth``): see ``realtime_record_depth``.
     """
-    missing = [n for n in ("reference_generator", "joint_controller", "plant_sim")
-               if executable(n) is None]
-    if missing:
-        raise FileNotFoundError(f"executables {missing} are not installed (pip install -e .)")
-    commands = [(REFERENCE_NODE, node_command(executable("reference_generator"),
-                                              REFERENCE_NODE, params_file))]
-    loop_params = ["-p", f"realtime_priority:={realtime_priority}"]
+    loop = {"realtime_priority": realtime_priority}
     if timing_mode == "realtime":
-        loop_params += ["-p",
-                        f"record_depth:={realtime_record_depth(scenario.timing.n_steps)}"]
-    for joint in scenario.joint_names:
-        name = controller_node_name(joint)
-        commands.append((name, node_command(
-            executable("joint_controller"), name, params_file,
-            ["-p", f"extra_subscribers:={extra_subscribers}",
-             *loop_params])))
-    commands.append((PLANT_NODE, node_command(
-        executable("plant_sim"), PLANT_NODE, params_file,
-        ["-p", f"timing_mode:={timing_mode}", "-p", "autostart:=false",
-         "-p", f"extra_subscribers:={extra_subscribers}",
-         "-p", f"ack_timeout:={FINISH_ACK_TIMEOUT_S}", *loop_params])))
-    return commands
+        loop["record_depth"] = realtime_record_depth(scenario.timing.n_steps)
+    return arm_nodes(
+        scenario,
+        plant={"timing_mode": timing_mode, "autostart": False,
+               "extra_subscribers": extra_subscribers, "ack_timeout": FINISH_ACK_TIMEOUT_S,
+               **loop},
+        controllers={"autostart": False, "extra_subscribers": extra_subscribers, **loop})
+
+
+def system_commands(nodes: Sequence[NodeLaunch], params_file: Path, namespace: str = ""
+                    ) -> list[tuple[str, list[str]]]:
+    """``(name, command)`` of each node, from the installed executables."""
+    missing = sorted({n.executable for n in nodes if executable(n.executable) is None})
+    if missing:
+        raise FileNotFoundError(f"executables {missing} are not installed: not next to "
+                                f"{sys.executable}, in lib/{PACKAGE} of AMENT_PREFIX_PATH or "
+                                "on PATH (pip install -e ., or colcon build and source it)")
+    return [(node.name, [executable(node.executable),
+                         *ros_arguments(node, namespace, str(params_file))])
+            for node in nodes]
 
 
 def realtime_record_depth(n_steps: int) -> int:
@@ -184,9 +183,6 @@ def realtime_record_depth(n_steps: int) -> int:
     return min(MAX_RECORD_DEPTH, max(TELEMETRY_DEPTH, n_steps + 1))
 
 
-def recorded_topics(joint_names: Sequence[str]) -> list[str]:
-    topics = ["/joint_states", "/clock", "/applied_effort", "/disturbance", "/diagnostics"]
-    for joint in joint_names:
-        topics += [f"/{joint}/joint_state", f"/{joint}/effort", f"/{joint}/controller_state",
-                   f"/{joint}/reference"]
-    return topics
+def recorded_topics(joint_names: Sequence[str], namespace: str = "") -> list[str]:
+    """The full names of every topic of one arm's run (``interface.topics.run_topics``)."""
+    return list(run_topics(joint_names, namespace))

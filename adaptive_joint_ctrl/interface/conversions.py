@@ -9,7 +9,6 @@ Time on the wire is integer nanoseconds (``builtin_interfaces/Time``).
 
 from __future__ import annotations
 
-import bisect
 import math
 from collections.abc import Mapping, MutableSequence, Sequence
 from dataclasses import dataclass
@@ -23,10 +22,10 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from adaptive_joint_ctrl.core.law import LawOutput
 from adaptive_joint_ctrl.core.reference import ReferenceSample
+from adaptive_joint_ctrl.core.trajectory import Trajectory, TrajectoryPoint
 
 __all__ = ["BadInput", "Clock", "ClockBuffer", "ControllerStateBuffer", "DiagnosticArray",
-           "EffortBuffer", "JointState", "JointStateBuffer", "JointTrajectory",
-           "ReferenceHorizon"]
+           "EffortBuffer", "JointState", "JointStateBuffer", "JointTrajectory"]
 
 NS_PER_S = 1_000_000_000
 
@@ -44,7 +43,6 @@ NON_FINITE = "non_finite"
 WRONG_JOINT = "wrong_joint"
 BAD_ARRAYS = "bad_arrays"
 STALE_STAMP = "stale_stamp"
-MISSING_ACCELERATION = "missing_acceleration"
 
 
 class BadInput(ValueError):
@@ -312,70 +310,12 @@ def parse_controller_state(msg: JointState) -> tuple[int, dict[str, float]]:
     return time_to_ns(msg.header.stamp), dict(zip(names, msg.position))
 
 
-# --- reference horizon ----------------------------------------------------------------
-
-class ReferenceHorizon:
-    """One joint's reference at a sorted set of instants (integer ns).
-
-    ``lookup`` returns the stored point when the stamp is one of the instants, exactly
-    as published (lockstep parity), and otherwise interpolates between the neighbours:
-    cubic Hermite in position (from the two positions and velocities), linear in
-    velocity and acceleration. Outside ``[first, last]`` there is no reference (None).
-
-    Parameters
-    ----------
-    times_ns : sequence of int
-        Strictly increasing instants, ns.
-    samples : sequence of ReferenceSample
-        Reference at each instant (rad, rad/s, rad/s^2).
-    """
-
-    def __init__(self, times_ns: Sequence[int], samples: Sequence[ReferenceSample]) -> None:
-        if len(times_ns) != len(samples) or not times_ns:
-            raise ValueError("a horizon needs as many samples as instants, at least one")
-        if any(b <= a for a, b in zip(times_ns, times_ns[1:])):
-            raise ValueError("horizon instants must be strictly increasing")
-        self.times_ns = list(times_ns)
-        self.samples = list(samples)
-        # The stored points by instant: a caller on a hot path can take an exact point
-        # with one dict lookup, without lookup's Python frame.
-        self.points: dict[int, ReferenceSample] = dict(zip(self.times_ns, self.samples))
-
-    @property
-    def first_ns(self) -> int:
-        return self.times_ns[0]
-
-    @property
-    def last_ns(self) -> int:
-        return self.times_ns[-1]
-
-    def lookup(self, t_ns: int) -> ReferenceSample | None:
-        """The reference at ``t_ns``: exact, interpolated, or None outside the horizon."""
-        point = self.points.get(t_ns)
-        if point is not None:
-            return point
-        if t_ns < self.times_ns[0] or t_ns > self.times_ns[-1]:
-            return None
-        hi = bisect.bisect_right(self.times_ns, t_ns)
-        return _interpolate(self.times_ns[hi - 1], self.samples[hi - 1],
-                            self.times_ns[hi], self.samples[hi], t_ns)
-
-
-def _interpolate(t0: int, s0: ReferenceSample, t1: int, s1: ReferenceSample, t: int
-                 ) -> ReferenceSample:
-    h = (t1 - t0) / NS_PER_S
-    u = (t - t0) / (t1 - t0)
-    u2, u3 = u * u, u * u * u
-    position = ((2 * u3 - 3 * u2 + 1) * s0.position + (u3 - 2 * u2 + u) * h * s0.velocity
-                + (-2 * u3 + 3 * u2) * s1.position + (u3 - u2) * h * s1.velocity)
-    velocity = s0.velocity + u * (s1.velocity - s0.velocity)
-    acceleration = s0.acceleration + u * (s1.acceleration - s0.acceleration)
-    return ReferenceSample(position, velocity, acceleration)
-
+# --- reference trajectories ------------------------------------------------------------
 
 def reference_msg(joint: str, stamp_ns: int, times_ns: Sequence[int],
                   samples: Sequence[ReferenceSample]) -> JointTrajectory:
-    """``/<joint>/reference``: points at absolute ``times_ns``, relative to ``stamp_ns``."""
+    """A one-joint ``JointTrajectory``: points at absolute ``times_ns``, relative to
+    ``stamp_ns`` (the time of the first point for the reference generator's windows)."""
     msg = JointTrajectory()
     msg.header.stamp = ns_to_time(stamp_ns)
     msg.joint_names = [joint]
@@ -391,33 +331,46 @@ def reference_msg(joint: str, stamp_ns: int, times_ns: Sequence[int],
     return msg
 
 
-def parse_reference(msg: JointTrajectory, joint: str) -> ReferenceHorizon:
-    """``/<joint>/reference`` to a horizon at absolute instants; the whole message or
-    nothing (a bad point rejects it)."""
-    _single_name(msg.joint_names, joint, "reference")
+def _fields_of(point: JointTrajectoryPoint, index: int) -> tuple[int, int, int]:
+    counts = (len(point.positions), len(point.velocities), len(point.accelerations))
+    if counts[0] != 1 or counts[1] not in (0, 1) or counts[2] not in (0, 1):
+        raise BadInput(BAD_ARRAYS, f"trajectory point {index} needs one position and at "
+                                   f"most one velocity and acceleration, got {counts}")
+    if counts[2] and not counts[1]:
+        raise BadInput(BAD_ARRAYS, f"trajectory point {index} has an acceleration but no "
+                                   "velocity")
+    return counts
+
+
+def parse_trajectory(msg: JointTrajectory, joint: str, now_ns: int = 0) -> Trajectory:
+    """A one-joint ``JointTrajectory`` to a ``Trajectory`` at absolute times; the whole
+    message or nothing (a bad point rejects it).
+
+    As in joint_trajectory_controller, ``header.stamp`` 0 means "start now": the points'
+    ``time_from_start`` count from ``now_ns`` (the controller's current time); any other
+    stamp is the absolute time they count from. Points carry positions, optionally
+    velocities, optionally accelerations, the same fields in every point
+    (core/trajectory.py fills in the rest).
+    """
+    _single_name(msg.joint_names, joint, "trajectory")
     if not msg.points:
-        raise BadInput(BAD_ARRAYS, "reference has no points")
-    start_ns = time_to_ns(msg.header.stamp)
-    times_ns: list[int] = []
-    samples: list[ReferenceSample] = []
+        raise BadInput(BAD_ARRAYS, "trajectory has no points")
+    stamp_ns = time_to_ns(msg.header.stamp)
+    start_ns = now_ns if stamp_ns == 0 else stamp_ns
+    fields = _fields_of(msg.points[0], 0)
+    points: list[TrajectoryPoint] = []
     for index, point in enumerate(msg.points):
-        if len(point.positions) != 1 or len(point.velocities) != 1:
-            raise BadInput(BAD_ARRAYS, f"reference point {index} needs one position and "
-                                       f"one velocity")
-        if len(point.accelerations) != 1:
-            raise BadInput(MISSING_ACCELERATION,
-                           f"reference point {index} has no acceleration (the law's "
-                           f"feedforward needs it)")
-        sample = ReferenceSample(point.positions[0], point.velocities[0],
-                                 point.accelerations[0])
-        _finite(sample, f"reference point {index}")
+        if _fields_of(point, index) != fields:
+            raise BadInput(BAD_ARRAYS, f"trajectory point {index} carries other fields than "
+                                       "point 0; every point needs the same")
+        values = (point.positions[0], *point.velocities, *point.accelerations)
+        _finite(values, f"trajectory point {index}")
         t_ns = start_ns + duration_to_ns(point.time_from_start)
-        if times_ns and t_ns <= times_ns[-1]:
-            raise BadInput(STALE_STAMP, f"reference point {index} is not later than the "
+        if points and t_ns <= points[-1].time_ns:
+            raise BadInput(STALE_STAMP, f"trajectory point {index} is not later than the "
                                         f"point before it")
-        times_ns.append(t_ns)
-        samples.append(sample)
-    return ReferenceHorizon(times_ns, samples)
+        points.append(TrajectoryPoint(t_ns, *values))
+    return Trajectory(points)
 
 
 # --- diagnostics ----------------------------------------------------------------------

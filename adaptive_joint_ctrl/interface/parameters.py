@@ -1,45 +1,38 @@
-"""Node parameters as specs: ``RosParam`` (name, default, description, range, choices,
-read-only) and ``refusal``, the check every node runs at start-up and on every
-``ros2 param set``.
+"""Every node's parameters, declared once: ``RosParam`` specs (name, default,
+description, range, choices, read-only) and ``refusal``, the check every node runs at
+start-up and on every ``ros2 param set``.
 
 No rclpy here: ``adaptive_joint_ctrl.runtime.params`` declares a spec on a node, with its
-descriptor, and ``adaptive_joint_ctrl.interface.params_files`` writes params files from
-the same specs. The law's parameters come from the core's ``ParameterSpec`` lists
-(``law_types()`` and ``inertia_parameter_specs()``).
+descriptor; ``adaptive_joint_ctrl.interface.params_files`` writes the params files and
+``adaptive_joint_ctrl.interface.doc_tables`` the parameter tables of
+docs/ros_interface.md from the same specs. The laws' parameters come from the core's
+``ParameterSpec`` lists (``law_types()`` and ``inertia_parameter_specs()``).
 """
 
 from __future__ import annotations
 
 import array
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
 from adaptive_joint_ctrl.core.controllers import law_types
 from adaptive_joint_ctrl.core.law import inertia_parameter_specs
 from adaptive_joint_ctrl.core.params import ParameterSpec
+from adaptive_joint_ctrl.interface.topics import MAX_RECORD_DEPTH, TELEMETRY_DEPTH
+from plant_sim.model import HELD_STEP_IMPLEMENTATIONS, Puma560Params
+from plant_sim.models import DEFAULT_MODEL, MODEL_KINDS, NO_OFFSET, model_joint_names
 
-PLANT_NODE = "plant_sim"
-REFERENCE_NODE = "reference_generator"
-# The longest horizon the reference generator builds and publishes in one message, in
-# points (100 s at 1 ms): 100 000 points took 1.7 s, 106 MB of the node's memory and a
-# 6.4 MB message per joint. Until the rolling horizon (issue 15), a duration /
-# control_period beyond it is refused, not served.
-MAX_REFERENCE_POINTS = 100_000
-
-
-def reference_points_refusal(duration_s: float, period_s: float) -> str:
-    """Why a horizon of ``duration_s`` at ``period_s`` is refused, or an empty string."""
-    points = int(round(duration_s / period_s)) + 1
-    if points > MAX_REFERENCE_POINTS:
-        return (f"duration / control_period = {points} horizon points, more than the "
-                f"{MAX_REFERENCE_POINTS} the reference generator serves")
-    return ""
-
-
-def controller_node_name(joint: str) -> str:
-    """Node name of a joint's controller, as the params files and the bring-up use it."""
-    return f"{joint}_controller"
+# 99 is left to the kernel's own real-time threads (watchdogs, migration), as
+# realtime_tools does.
+MAX_REALTIME_PRIORITY = 98
+SAFE_ACTIONS = ("hold", "zero", "damping")
+MODELS = MODEL_KINDS
+TIMING_MODES = ("lockstep", "realtime")
+REFERENCE_SOURCES = ("cycloid", "bag")
+MODEL_KNOWLEDGE = ("exact", "nominal")
+DEFAULT_JOINTS = model_joint_names(DEFAULT_MODEL)
 
 
 @dataclass(frozen=True)
@@ -105,5 +98,199 @@ def law_params(controller_type: str) -> tuple[RosParam, ...]:
     return tuple(RosParam.from_spec(spec) for spec in specs)
 
 
-# --- params files from scenarios -------------------------------------------------------
+def _period(what: str) -> RosParam:
+    return RosParam("control_period", 0.001, f"{what}, s; the scenario's "
+                    "timing.control_period_s, the same for every node of an arm",
+                    1e-6, 10.0, read_only=True)
 
+
+def _record_depth(topics: str) -> RosParam:
+    return RosParam("record_depth", TELEMETRY_DEPTH, f"keep-last depth of the {topics} "
+                    "writers: how many steps a passive reader (recorder, collector) may fall "
+                    "behind without a loss", 1, MAX_RECORD_DEPTH, read_only=True)
+
+
+def model_param() -> RosParam:
+    """The arm model, read first: the joint names' default is its joints."""
+    return RosParam("model", DEFAULT_MODEL, "arm model: puma560_2link (thesis eq. 4.1) or "
+                    "puma560 (six joints, Pinocchio)", choices=MODELS, read_only=True)
+
+
+def _model_params(what: str) -> tuple[RosParam, ...]:
+    defaults = Puma560Params()
+    return (
+        *(RosParam(f"model_params.{name}", float(getattr(defaults, name)),
+                   f"{what} constant {name} of eq. 4.1 (SI; puma560_2link only)", -1e6, 1e6,
+                   read_only=True)
+          for name in Puma560Params.__dataclass_fields__),
+        RosParam("payload_offset", list(NO_OFFSET), "payload position in frame {6}, m "
+                 "(puma560 only)", read_only=True),
+        RosParam("friction", False, "the table's joint friction (puma560 only)",
+                 read_only=True),
+    )
+
+
+def realtime_priority_param() -> RosParam:
+    """The ``realtime_priority`` parameter every node process declares."""
+    return RosParam("realtime_priority", 0, "SCHED_FIFO priority of every thread of this "
+                    "process (1 to 98; 0 keeps the default scheduler): for the realtime "
+                    "mode, see docs/ros_interface.md", 0, MAX_REALTIME_PRIORITY,
+                    read_only=True)
+
+
+# --- joint_controller --------------------------------------------------------------------
+
+def controller_params() -> tuple[RosParam, ...]:
+    """A joint controller's own parameters (its law's come from ``controller_law_params``)."""
+    return (
+        RosParam("joint", "", "name of the joint this node controls (required)",
+                 read_only=True),
+        RosParam("controller_type", "thesis_adaptive", "law type, a key of law_types()",
+                 choices=tuple(sorted(law_types())), read_only=True),
+        _period("dt the law integrates over, checked against the state stamps"),
+        RosParam("autostart", False, "configure and activate at start-up (a managed node "
+                 "otherwise waits in 'unconfigured' for its lifecycle transitions)",
+                 read_only=True),
+        RosParam("extra_subscribers", 0, "readers (recorder, collector) of "
+                 "~/controller_state, and of <joint>/effort besides the plant, that must "
+                 "have matched before the first answer", 0, 100, read_only=True),
+        _record_depth("~/controller_state"),
+    )
+
+
+def controller_law_params(controller_type: str) -> tuple[RosParam, ...]:
+    """The law's parameters, the chapter 5 inertia estimate's, and the coupled joint."""
+    return (*law_params(controller_type),
+            RosParam("inertia_estimate.coupled_joint", "", "coupled joint of the inertia "
+                     "estimate (chapter 5); empty: decentralized", read_only=True))
+
+
+# --- plant_sim ------------------------------------------------------------------------
+
+def plant_params(model: str = DEFAULT_MODEL) -> tuple[RosParam, ...]:
+    """Parameters read once ``model`` (``model_param``) is known, before the joint
+    count."""
+    return (
+        RosParam("joint_names", list(model_joint_names(model)), "joints, model order "
+                 "(default: the model's)", read_only=True),
+        *_model_params("model"),
+        RosParam("timing_mode", "lockstep", "lockstep (sim time, deterministic) or "
+                 "realtime (wall-clock timer, zero-order hold)", choices=TIMING_MODES,
+                 read_only=True),
+        _period("control period: the spacing of the state stamps"),
+        RosParam("plant_substeps", 4, "RK4 substeps per period", 1, 1000, read_only=True),
+        RosParam("plant_step", "auto", "RK4 period: compiled (plant_sim/_puma_rk4.c), python, "
+                 "or auto (compiled where it was built); the same results",
+                 choices=HELD_STEP_IMPLEMENTATIONS, read_only=True),
+        RosParam("duration", 3.0, "run length, s; 0 = until stopped", 0.0, 1e7,
+                 read_only=True),
+        RosParam("payload_kg", 0.0, "initial payload, kg", 0.0, 1e4, read_only=True),
+        RosParam("gravity_scale", 1.0, "initial gravity multiplier", -100.0, 100.0,
+                 read_only=True),
+        RosParam("disturbances", "[]", "disturbance schedule: a YAML/JSON list of scenario "
+                 "disturbance entries", read_only=True),
+        RosParam("effort_timeout", 1.0, "wall time to wait for a joint's effort before the "
+                 "safe action, s", 1e-3, 3600.0),
+        RosParam("state_resend_period", 0.25, "lockstep: while a joint's effort for the "
+                 "current step is missing, republish the joint states this often (a sample "
+                 "sent while discovery completes is lost), s", 1e-3, 3600.0),
+        RosParam("safe_action", "hold", "torque of a joint whose controller is missing or "
+                 "inactive: hold the last, zero, or damping", choices=SAFE_ACTIONS),
+        RosParam("damping_gain", 10.0, "damping safe action -gain * qdot, N m s/rad",
+                 0.0, 1e6),
+        RosParam("autostart", True, "start stepping once the graph is ready (else wait "
+                 "for ~/start)", read_only=True),
+        RosParam("extra_subscribers", 0, "readers (recorder, collector) that joint_states, "
+                 "applied_effort and disturbance must have matched before the first step",
+                 0, 100),
+        _record_depth("joint_states, applied_effort, disturbance and clock"),
+        RosParam("ack_every_steps", 0, "lockstep back-pressure: every so many steps wait "
+                 "until all readers acknowledged joint_states; 0 = off", 0, 10**6),
+        RosParam("ack_timeout", 1.0, "bound of one back-pressure wait, s", 1e-3, 60.0),
+    )
+
+
+def plant_joint_params(n: int) -> tuple[RosParam, ...]:
+    """Per-joint arrays, sized by the joint count."""
+    return (
+        RosParam("effort_limits", [0.0] * n, "actuator limit per joint, N m; 0 = none"),
+        RosParam("initial_positions", [0.0] * n, "initial angles, rad", read_only=True),
+        RosParam("initial_velocities", [0.0] * n, "initial speeds, rad/s", read_only=True),
+    )
+
+
+# --- reference_generator --------------------------------------------------------------
+
+def reference_params() -> tuple[RosParam, ...]:
+    """Parameters read before the joints are known."""
+    return (
+        RosParam("joints", list(DEFAULT_JOINTS), "joints to publish", read_only=True),
+        RosParam("source", "cycloid", "where the reference comes from",
+                 choices=REFERENCE_SOURCES, read_only=True),
+        _period("spacing of the horizon's points"),
+        RosParam("duration", 3.0, "length of the motion from t = 0, s: after it the "
+                 "reference holds its last point (zero velocity and acceleration); 0 = the "
+                 "source's own", 0.0, 1e7),
+        RosParam("horizon", 1.0, "how far the rolling horizon reaches ahead of the plant's "
+                 "clock, s", 1e-3, 3600.0, read_only=True),
+        RosParam("horizon_chunk", 0.02, "time covered by one message of the horizon, s "
+                 "(short: a controller takes each in between two steps)", 1e-6, 3600.0,
+                 read_only=True),
+        RosParam("cycloid.period", 1.0, "cycloid motion time p, s", 1e-6, 1e6),
+        RosParam("cycloid.t0", 0.0, "cycloid start time, s", -1e6, 1e6),
+        RosParam("bag.path", "", "bag to take the reference from (source = bag)",
+                 read_only=True),
+        RosParam("bag.topic", "/joint_states", "topic of that bag (source = bag)",
+                 read_only=True),
+    )
+
+
+def reference_joint_params(joints: Sequence[str]) -> tuple[RosParam, ...]:
+    params = []
+    for joint in joints:
+        params.append(RosParam(f"cycloid.{joint}.start", 0.0, f"{joint} start angle, rad",
+                               -100.0, 100.0))
+        params.append(RosParam(f"cycloid.{joint}.goal", 0.0, f"{joint} goal angle, rad",
+                               -100.0, 100.0))
+    return tuple(params)
+
+
+# --- computed_torque_controller -------------------------------------------------------
+
+def computed_torque_params(model: str = DEFAULT_MODEL) -> tuple[RosParam, ...]:
+    """Parameters read once ``model`` (``model_param``) is known, before the joint
+    count."""
+    return (
+        RosParam("joint_names", list(model_joint_names(model)), "joints, model order "
+                 "(default: the model's)", read_only=True),
+        *_model_params("the controller's model"),
+        RosParam("model_knowledge", "exact", "exact: told the payload/gravity schedule; "
+                 "nominal: no payload, nominal gravity", choices=MODEL_KNOWLEDGE,
+                 read_only=True),
+        RosParam("payload_kg", 0.0, "initial payload the exact model assumes, kg", 0.0, 1e4,
+                 read_only=True),
+        RosParam("gravity_scale", 1.0, "initial gravity multiplier the exact model assumes",
+                 -100.0, 100.0, read_only=True),
+        RosParam("disturbances", "[]", "the plant's disturbance schedule (YAML list); the "
+                 "exact model follows its payload and gravity events", read_only=True),
+        _period("control period (checked against the state stamps)"),
+        RosParam("autostart", False, "configure and activate at start-up (a managed node "
+                 "otherwise waits in 'unconfigured')", read_only=True),
+        _record_depth("~/<joint>/controller_state"),
+    )
+
+
+def computed_torque_joint_params(n: int) -> tuple[RosParam, ...]:
+    """Per-joint arrays, sized by the joint count."""
+    return (
+        RosParam("natural_frequency", [30.0] * n, "error dynamics natural frequency per "
+                 "joint, rad/s", read_only=True),
+        RosParam("damping_ratio", [1.0] * n, "error dynamics damping ratio per joint",
+                 read_only=True),
+        RosParam("effort_limits", [0.0] * n, "effort clamp per joint, N m; 0 = none",
+                 read_only=True),
+    )
+
+
+def specs_by_name(params: Sequence[RosParam]) -> dict[str, RosParam]:
+    return {p.name: p for p in params}

@@ -1,38 +1,73 @@
-"""QoS profiles of the system's topics, chosen once here (see docs/ros_interface.md).
+"""Every name on the system's graph, given once: the nodes, the topics with their message
+types and QoS, and how a namespace moves them (see docs/ros_interface.md).
 
-Every publisher is reliable, so the ``ros2 topic echo`` / ``ros2 topic hz`` defaults
+No rclpy here, so that the bag tools run without a ROS install:
+``adaptive_joint_ctrl.runtime.endpoints`` turns a ``Topic`` and its ``Qos`` into rclpy
+publishers and subscriptions.
+
+Names follow ROS conventions, so one arm runs in any namespace:
+
+- topics about the arm or one of its joints are relative (``joint_states``,
+  ``<joint>/joint_state``, ``<joint>/effort``, ``<joint>/reference``): under ``__ns:=/arm1``
+  they become ``/arm1/joint_states`` and so on;
+- a topic that belongs to one node is private (``~/``), as ros2_controllers name a
+  controller's own topics: the joint controller's ``~/controller_state`` and
+  ``~/joint_trajectory`` (joint_trajectory_controller's input), the plant's
+  ``~/external_torque``;
+- the plant publishes its sim time on the relative ``clock``: ``/clock`` in the root
+  namespace, ``/arm1/clock`` under ``/arm1``. rclpy's time source listens on ``/clock``, so
+  every node of a namespaced arm is remapped ``/clock:=clock`` (``CLOCK_REMAP``; the
+  bring-up and the launch file do it), and two arms never share a clock;
+- ``/diagnostics`` stays global, as diagnostic aggregators expect; each status is named by
+  its node's full name (``/arm1/plant_sim``).
+
+QoS. Every publisher is reliable, so the ``ros2 topic echo`` / ``ros2 topic hz`` defaults
 (reliable or best-effort, volatile) match all of them.
 
-- The control loop (``/<joint>/joint_state``, ``/<joint>/effort``): reliable, volatile,
-  keep-last ``CONTROL_LOOP_DEPTH`` (100) on the writer. The plant and the controllers only
-  ever need the newest sample; the reason for the small depth is at the constant.
-- Per-step telemetry (``/joint_states``, ``/<joint>/controller_state``, ``/disturbance``,
-  ``/applied_effort``, ``/clock``): reliable, volatile, keep-last ``TELEMETRY_DEPTH``. In
-  lockstep the plant never has more than one step in flight to the controllers, so the depth only
-  matters to passive readers (a bag recorder, the bring-up's collector): it lets them fall
-  that many steps behind without a loss. The writers' depth is the plant's and the
-  controllers' ``record_depth`` parameter; a realtime bring-up sets it to the whole run
-  (up to ``MAX_RECORD_DEPTH``), since a reader starved of CPU next to a ``SCHED_FIFO``
-  loop lost samples at 1000 (docs/performance.md). Such a reader of the control-loop
-  topics keeps the same depth in its own history, so its callbacks can lag as far; the writer's 100
-  only bound how far back a sample its transport dropped can be resent. For a slower
-  reader the plant offers back-pressure (``ack_every_steps``, off by
-  default): every so many steps it waits, bounded by ``ack_timeout``, until every
-  reliable reader has acknowledged ``/joint_states``, so the reader throttles the loop
-  instead of losing samples. At the end of a run it always waits once, so a recorder
-  holds the last step before the end is announced.
-- Reference (``/<joint>/reference``): reliable, transient-local, depth 1: a latched
-  horizon that a controller started late still receives. ``ros2 topic echo`` needs
-  ``--qos-durability transient_local`` to see a horizon published before it started.
-- Clock (``/clock``): as the telemetry above; rclpy's time source subscribes
-  best-effort, which matches.
-- Diagnostics and the external-torque input: reliable, volatile, depth 10 (the
-  ``ros2 topic pub`` default).
+- The control loop (``<joint>/joint_state``, ``<joint>/effort``): keep-last
+  ``CONTROL_LOOP_DEPTH`` (100) on the writer, ``CONTROL_INPUT`` (10) on the loop's readers:
+  the plant and the controllers only ever need the newest sample; the reason for the
+  writer's small depth is at the constant.
+- Per-step records (``joint_states``, ``applied_effort``, ``disturbance``, ``clock``, the
+  controller states): keep-last ``TELEMETRY_DEPTH``. In lockstep the plant never has more
+  than one step in flight to the controllers, so the depth only matters to passive readers
+  (a bag recorder, the bring-up's collector): it lets them fall that many steps behind
+  without a loss. The writers' depth is the plant's and the controllers' ``record_depth``
+  parameter; a realtime bring-up sets it to the whole run (up to ``MAX_RECORD_DEPTH``),
+  since a reader starved of CPU next to a ``SCHED_FIFO`` loop lost samples at 1000
+  (docs/performance.md). For a slower reader the plant offers back-pressure
+  (``ack_every_steps``).
+- The reference stream (``<joint>/reference``): transient-local (``STREAM``). The generator
+  publishes its rolling horizon as short chunks and keeps the chunks from just behind its
+  clock to the end of the horizon; a controller started late receives them all (its
+  reader keeps up to ``STREAM_DEPTH`` messages).
+- Inputs a person publishes (``~/joint_trajectory``, ``~/external_torque``) and
+  ``/diagnostics``: volatile, depth 10 (``DEFAULT``), what ``ros2 topic pub`` offers. A
+  reference sent by hand therefore goes to a controller's ``~/joint_trajectory``: the
+  stream's transient-local reader would refuse a volatile ``ros2 topic pub``.
 """
 
 from __future__ import annotations
 
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+# --- nodes ---------------------------------------------------------------------------
+
+PLANT_NODE = "plant_sim"
+REFERENCE_NODE = "reference_generator"
+COMPUTED_TORQUE_NODE = "computed_torque_controller"
+RECORDER_NODE = "bag_record"
+COLLECTOR_NODE = "run_collector"
+PACKAGE = "adaptive_joint_ctrl"
+
+
+def controller_node_name(joint: str) -> str:
+    """Node name of a joint's controller, as the params files and the bring-up use it."""
+    return f"{joint}_controller"
+
+
+# --- QoS -------------------------------------------------------------------------------
 
 # 1 s of 1 kHz steps: a reader this far behind the loop still loses nothing. Deeper
 # histories measurably slow every publish (docs/performance.md).
@@ -49,36 +84,189 @@ MAX_RECORD_DEPTH = 60_000
 # worth of bytes, so ~683 samples were freed at once. The loop needs only the newest
 # sample; 100 rather than 10 lets a starved recorder have 100 ms of samples resent.
 CONTROL_LOOP_DEPTH = 100
+# Messages of the reference stream a reader keeps, and the most the generator may keep:
+# its horizon divided into chunks, plus two behind its clock.
+STREAM_DEPTH = 1000
 
 
-def _reliable(depth: int, durability: DurabilityPolicy = DurabilityPolicy.VOLATILE
-              ) -> QoSProfile:
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
-                      reliability=ReliabilityPolicy.RELIABLE, durability=durability)
+@dataclass(frozen=True)
+class Qos:
+    """A reliable keep-last profile: its depth, and whether it is transient-local."""
+
+    depth: int
+    transient_local: bool = False
+
+    def describe(self) -> str:
+        """For the docs: ``reliable, keep-last 10, volatile``."""
+        durability = "transient-local" if self.transient_local else "volatile"
+        return f"reliable, keep-last {self.depth}, {durability}"
 
 
-def telemetry_qos(depth: int = TELEMETRY_DEPTH) -> QoSProfile:
-    """Per-step state, effort and controller-state topics; ``depth`` is the writers'
-    ``record_depth`` parameter where a node has one."""
-    return _reliable(depth)
+CONTROL_LOOP = Qos(CONTROL_LOOP_DEPTH)
+CONTROL_INPUT = Qos(10)
+TELEMETRY = Qos(TELEMETRY_DEPTH)
+STREAM = Qos(STREAM_DEPTH, transient_local=True)
+DEFAULT = Qos(10)
 
 
-def control_loop_qos() -> QoSProfile:
-    """What the plant and the controllers send each other per step: ``/<joint>/joint_state``
-    and ``/<joint>/effort`` (their writers)."""
-    return _reliable(CONTROL_LOOP_DEPTH)
+# --- topics ----------------------------------------------------------------------------
+
+JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"
+TRAJECTORY_TYPE = "trajectory_msgs/msg/JointTrajectory"
+CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
+DIAGNOSTICS_TYPE = "diagnostic_msgs/msg/DiagnosticArray"
 
 
-def control_input_qos() -> QoSProfile:
-    """What a controller or the plant reads per step: it only ever needs the newest few."""
-    return _reliable(10)
+@dataclass(frozen=True)
+class Topic:
+    """A topic as its node declares it, with what its publisher offers.
+
+    ``name`` is relative (``joint_states``), private (``~/controller_state``: under the
+    node's own name) or absolute (``/diagnostics``); ``resolve`` gives the full name.
+    """
+
+    name: str
+    type_name: str
+    qos: Qos
+    publisher: str
+    content: str
 
 
-def reference_qos() -> QoSProfile:
-    """Latched reference horizon."""
-    return _reliable(1, DurabilityPolicy.TRANSIENT_LOCAL)
+JOINT_STATES = Topic(
+    "joint_states", JOINT_STATE_TYPE, TELEMETRY, PLANT_NODE,
+    "all joints: position, velocity, effort = torque applied over the previous period; "
+    "`header.stamp = t_k`")
+APPLIED_EFFORT = Topic(
+    "applied_effort", JOINT_STATE_TYPE, TELEMETRY, PLANT_NODE,
+    "`effort` = actuator torque after the plant's limit over `[t_k, t_k+1)`, stamp `t_k`")
+DISTURBANCE = Topic(
+    "disturbance", JOINT_STATE_TYPE, TELEMETRY, PLANT_NODE,
+    "`effort` = external torque applied over `[t_k, t_k+1)` (schedule plus run-time input)")
+CLOCK = Topic("clock", CLOCK_TYPE, TELEMETRY, PLANT_NODE, "sim time `t_k`")
+EXTERNAL_TORQUE = Topic(
+    "~/external_torque", JOINT_STATE_TYPE, DEFAULT, "you (input of plant_sim)",
+    "`name` a subset of the joints, `effort` in N m, held until replaced")
+CONTROLLER_STATE = Topic(
+    "~/controller_state", JOINT_STATE_TYPE, TELEMETRY, "joint_controller",
+    "the law's state at each step, a labelled vector (docs/architecture.md)")
+JOINT_TRAJECTORY = Topic(
+    "~/joint_trajectory", TRAJECTORY_TYPE, DEFAULT, "you (input of joint_controller)",
+    "a trajectory with joint_trajectory_controller's semantics (docs/ros_interface.md)")
+DIAGNOSTICS = Topic(
+    "/diagnostics", DIAGNOSTICS_TYPE, DEFAULT, "every node",
+    "counters, latency, deadline misses; status name = the node's full name")
+
+# rclpy's time source subscribes to this name; a node of a namespaced arm is remapped to
+# its arm's clock: ``--ros-args -r /clock:=clock`` (the replacement resolves in the node's
+# namespace, and in the root namespace the rule changes nothing).
+SIM_TIME_TOPIC = "/clock"
+CLOCK_REMAP = (SIM_TIME_TOPIC, CLOCK.name)
 
 
-def default_qos() -> QoSProfile:
-    """Diagnostics, external torque, anything a human publishes with ``ros2 topic pub``."""
-    return _reliable(10)
+def joint_state(joint: str) -> Topic:
+    """``<joint>/joint_state``: one joint's state, the controllers' input."""
+    return Topic(f"{joint}/joint_state", JOINT_STATE_TYPE, CONTROL_LOOP, PLANT_NODE,
+                 "`name=[joint]`, position, velocity, effort applied over the previous "
+                 "period; `header.stamp = t_k`")
+
+
+def effort(joint: str) -> Topic:
+    """``<joint>/effort``: a controller's answer to the state stamped ``t_k``."""
+    return Topic(f"{joint}/effort", JOINT_STATE_TYPE, CONTROL_LOOP, "joint_controller",
+                 "`name=[joint]`, `effort=[tau]`, `header.stamp` = the stamp of the state it "
+                 "answers")
+
+
+def reference(joint: str) -> Topic:
+    """``<joint>/reference``: the reference generator's rolling horizon for one joint."""
+    return Topic(f"{joint}/reference", TRAJECTORY_TYPE, STREAM, REFERENCE_NODE,
+                 "`joint_names=[joint]`: the rolling horizon in chunks of points (position, "
+                 "velocity, acceleration) at the control instants, up to `horizon` ahead of "
+                 "the plant's clock; each chunk stamped with its first point")
+
+
+def computed_torque_state(joint: str) -> Topic:
+    """``~/<joint>/controller_state`` of the computed-torque node, which serves every
+    joint."""
+    return Topic(f"~/{joint}/controller_state", JOINT_STATE_TYPE, TELEMETRY,
+                 COMPUTED_TORQUE_NODE, "as a joint controller's `~/controller_state`")
+
+
+# Before the renames of issue 15 the controller state was ``/<joint>/controller_state``
+# and the external torque ``/external_torque`` (all names absolute). The bag tools still
+# read such bags.
+def legacy_controller_state(joint: str) -> str:
+    return f"/{joint}/controller_state"
+
+
+# --- names under a namespace ---------------------------------------------------------
+
+def normalize_namespace(namespace: str) -> str:
+    """``arm1``, ``/arm1/`` -> ``/arm1``; the root namespace is ``""``.
+
+    Raises
+    ------
+    ValueError
+        For a name ROS would refuse (characters other than letters, digits, ``_``, ``/``;
+        a token starting with a digit; an empty token).
+    """
+    stripped = namespace.strip().strip("/")
+    if not stripped:
+        return ""
+    for token in stripped.split("/"):
+        if not token or not all(c.isalnum() or c == "_" for c in token) or token[0].isdigit():
+            raise ValueError(f"namespace {namespace!r} is not a valid ROS namespace: tokens "
+                             "of letters, digits and _, not starting with a digit")
+    return "/" + stripped
+
+
+def resolve(name: str, namespace: str = "", node: str = "") -> str:
+    """The full name of ``name`` declared by ``node`` in ``namespace``.
+
+    ``resolve("joint_states", "/arm1") == "/arm1/joint_states"``;
+    ``resolve("~/controller_state", "/arm1", "shoulder_controller") ==
+    "/arm1/shoulder_controller/controller_state"``; absolute names stay as they are.
+    """
+    ns = normalize_namespace(namespace)
+    if name.startswith("/"):
+        return name
+    if name.startswith("~/"):
+        if not node:
+            raise ValueError(f"{name} is private: resolving it needs the node's name")
+        return f"{ns}/{node}/{name[2:]}"
+    return f"{ns}/{name}"
+
+
+def node_full_name(node: str, namespace: str = "") -> str:
+    """``/arm1/plant_sim``: how a node names itself in ``/diagnostics``."""
+    return f"{normalize_namespace(namespace)}/{node}"
+
+
+def controller_state_name(joint: str, namespace: str = "") -> str:
+    """Full name of a joint controller's state topic."""
+    return resolve(CONTROLLER_STATE.name, namespace, controller_node_name(joint))
+
+
+def run_topics(joint_names: Sequence[str], namespace: str = "") -> dict[str, Topic]:
+    """Every topic one arm's run publishes, by full name: what a recorder records and the
+    bag tools read. The arm's controllers are one ``joint_controller`` per joint."""
+    ns = normalize_namespace(namespace)
+    topics = {resolve(t.name, ns, PLANT_NODE): t
+              for t in (JOINT_STATES, CLOCK, APPLIED_EFFORT, DISTURBANCE, DIAGNOSTICS)}
+    for joint in joint_names:
+        for topic in (joint_state(joint), effort(joint), reference(joint)):
+            topics[resolve(topic.name, ns)] = topic
+        topics[controller_state_name(joint, ns)] = CONTROLLER_STATE
+    return topics
+
+
+def topic_table(joint: str = "<joint>") -> list[tuple[str, Topic]]:
+    """The topics of docs/ros_interface.md, in reading order, with the names a node in the
+    root namespace resolves them to (``<joint>`` for any joint)."""
+    controller = controller_node_name(joint)
+    rows = [JOINT_STATES, joint_state(joint), effort(joint), reference(joint),
+            JOINT_TRAJECTORY, CONTROLLER_STATE, CLOCK, APPLIED_EFFORT, DISTURBANCE,
+            EXTERNAL_TORQUE, DIAGNOSTICS]
+    owners = {JOINT_TRAJECTORY.name: controller, CONTROLLER_STATE.name: controller,
+              EXTERNAL_TORQUE.name: PLANT_NODE}
+    return [(resolve(t.name, "", owners.get(t.name, "")), t) for t in rows]

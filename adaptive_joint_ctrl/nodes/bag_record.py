@@ -53,6 +53,7 @@ from adaptive_joint_ctrl.bags.bag_io import (
     open_writer,
     qos_from_fields,
 )
+from adaptive_joint_ctrl.interface.topics import RECORDER_NODE
 from adaptive_joint_ctrl.output.exit_status import ExitStatus
 from adaptive_joint_ctrl.runtime.node_process import STOP_SIGNALS, StopSignals, init_node_process
 
@@ -65,7 +66,7 @@ DISCOVERY_PERIOD_S = 0.2
 # caller that must lose nothing (the bring-up) waits for this line for every topic.
 MATCHED_LINE = "matched {topic}: recording its samples from here on"
 # The recorder's node name unless told otherwise.
-NODE_NAME = "bag_record"
+NODE_NAME = RECORDER_NODE
 # After a stop signal: close once no message came for this long, or at the latest after
 # the drain limit (a publisher that never stops must not keep the recorder alive).
 DRAIN_QUIET_S = 0.3

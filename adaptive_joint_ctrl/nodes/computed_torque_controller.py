@@ -1,21 +1,23 @@
-"""``computed_torque_controller``: centralized computed torque for every joint, one node.
+"""``computed_torque_controller``: centralized computed torque for every joint, one managed
+(lifecycle) node.
 
 Computed torque needs the whole arm's state, so unlike ``joint_controller`` one node
-serves all joints. Per sample on ``/joint_states`` it looks every joint's reference up by
-the sample's stamp in the latched horizons from ``/<joint>/reference``, runs one step of
-``ComputedTorqueController`` (core/computed_torque.py) and publishes each
-``/<joint>/effort`` and ``/<joint>/controller_state`` stamped with the sample's stamp,
-exactly as ``joint_controller`` does for its joint. The ``LawOutput`` slots in
-``controller_state`` are those documented in ``ComputedTorqueController``.
+serves all joints. Per sample on ``joint_states`` it looks every joint's reference up by
+the sample's stamp in the reference generator's streams on ``<joint>/reference``
+(``runtime/reference_input.py``), runs one step of ``ComputedTorqueController``
+(core/computed_torque.py) and publishes each ``<joint>/effort`` and
+``~/<joint>/controller_state`` stamped with the sample's stamp, as ``joint_controller``
+does for its joint. The ``LawOutput`` slots in the controller state are those documented in
+``ComputedTorqueController``.
 
 ``model_knowledge`` chooses what the controller is told: ``exact`` uses the payload and
 gravity schedule given by ``payload_kg``, ``gravity_scale`` and ``disturbances`` (the
 plant's own parameters, so pass the same params file section values); ``nominal`` uses
 the model without payload at nominal gravity.
 
-The plant starts stepping only once every ``/<joint>/joint_state`` has a reader, so this
-node also subscribes to those; it computes from ``/joint_states`` alone and uses the
-per-joint samples only to count them.
+The plant starts stepping only once every ``<joint>/joint_state`` has a reader, so this
+node also subscribes to those; it computes from ``joint_states`` alone and uses the
+per-joint samples only to count them. Lifecycle and ``autostart`` as ``joint_controller``.
 """
 
 from __future__ import annotations
@@ -24,87 +26,36 @@ import sys
 from typing import Any
 
 import yaml
-from rclpy.node import Node
+from rclpy.clock import Clock, ClockType
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from std_srvs.srv import Trigger
 
 from adaptive_joint_ctrl.core.computed_torque import ComputedTorqueController, JointGains
-from adaptive_joint_ctrl.interface import conversions
-from adaptive_joint_ctrl.interface.conversions import BadInput, JointState, JointTrajectory
-from adaptive_joint_ctrl.interface.parameters import RosParam
-from adaptive_joint_ctrl.interface.topics import (
-    MAX_RECORD_DEPTH,
-    TELEMETRY_DEPTH,
-    control_input_qos,
-    control_loop_qos,
-    reference_qos,
-    telemetry_qos,
+from adaptive_joint_ctrl.interface import conversions, topics
+from adaptive_joint_ctrl.interface.conversions import BadInput, JointState
+from adaptive_joint_ctrl.interface.parameters import (
+    computed_torque_joint_params,
+    computed_torque_params,
+    model_param,
 )
+from adaptive_joint_ctrl.runtime import reference_input
 from adaptive_joint_ctrl.runtime.diagnostics import NodeDiagnostics
+from adaptive_joint_ctrl.runtime.endpoints import publisher, subscription
+from adaptive_joint_ctrl.runtime.lifecycle import autostart
 from adaptive_joint_ctrl.runtime.node_process import spin_node
 from adaptive_joint_ctrl.runtime.params import declare
+from adaptive_joint_ctrl.runtime.reference_input import MISSING_REFERENCE, ReferenceInput
 from plant_sim.disturbances import DisturbanceSchedule, disturbance_from_dict
 from plant_sim.model import PlantConditions, Puma560Params
-from plant_sim.models import (
-    DEFAULT_MODEL,
-    MODEL_KINDS,
-    NO_OFFSET,
-    build_arm_model,
-    model_joint_names,
-)
+from plant_sim.models import build_arm_model
 
-MISSING_REFERENCE = "missing_reference"
+PERIOD_MISMATCH = "period_mismatch"
 BAD_KEYS = (conversions.NON_FINITE, conversions.WRONG_JOINT, conversions.BAD_ARRAYS,
-            conversions.STALE_STAMP, conversions.MISSING_ACCELERATION, MISSING_REFERENCE)
-KNOWLEDGE = ("exact", "nominal")
-
-
-def model_param() -> RosParam:
-    """The arm model the controller inverts, read first: the joint names' default is its
-    joints."""
-    return RosParam("model", DEFAULT_MODEL, "arm model: puma560_2link (thesis eq. 4.1) or "
-                    "puma560 (six joints, Pinocchio)", choices=MODEL_KINDS, read_only=True)
-
-
-def base_params(model: str = DEFAULT_MODEL) -> tuple[RosParam, ...]:
-    """Parameters read before the joint count is known, for the arm ``model``."""
-    model_defaults = Puma560Params()
-    return (
-        RosParam("joint_names", list(model_joint_names(model)), "joints, model order "
-                 "(default: the model's)", read_only=True),
-        *(RosParam(f"model_params.{name}", float(getattr(model_defaults, name)),
-                   f"model constant {name} of eq. 4.1 (SI; puma560_2link only)", -1e6, 1e6,
-                   read_only=True)
-          for name in Puma560Params.__dataclass_fields__),
-        RosParam("payload_offset", list(NO_OFFSET), "payload position in frame {6}, m "
-                 "(puma560 only)", read_only=True),
-        RosParam("friction", False, "the table's joint friction (puma560 only)",
-                 read_only=True),
-        RosParam("model_knowledge", "exact", "exact: told the payload/gravity schedule; "
-                 "nominal: no payload, nominal gravity", choices=KNOWLEDGE, read_only=True),
-        RosParam("payload_kg", 0.0, "initial payload the exact model assumes, kg", 0.0, 1e4,
-                 read_only=True),
-        RosParam("gravity_scale", 1.0, "initial gravity multiplier the exact model assumes",
-                 -100.0, 100.0, read_only=True),
-        RosParam("disturbances", "[]", "the plant's disturbance schedule (YAML list); the "
-                 "exact model follows its payload and gravity events", read_only=True),
-        RosParam("control_period", 0.001, "control period, s (unused by the law itself)",
-                 1e-6, 10.0, read_only=True),
-        RosParam("record_depth", TELEMETRY_DEPTH, "keep-last depth of the "
-                 "/<joint>/controller_state writers: how many steps a passive reader may "
-                 "fall behind without a loss", 1, MAX_RECORD_DEPTH, read_only=True),
-    )
-
-
-def joint_params(n: int) -> tuple[RosParam, ...]:
-    """Per-joint arrays, sized by the joint count."""
-    return (
-        RosParam("natural_frequency", [30.0] * n, "error dynamics natural frequency per "
-                 "joint, rad/s", read_only=True),
-        RosParam("damping_ratio", [1.0] * n, "error dynamics damping ratio per joint",
-                 read_only=True),
-        RosParam("effort_limits", [0.0] * n, "effort clamp per joint, N m; 0 = none",
-                 read_only=True),
-    )
+            conversions.STALE_STAMP, MISSING_REFERENCE, PERIOD_MISMATCH)
+OTHER_KEYS = ("steps", "saturated", "references", "joint_samples", "reference_waits",
+              "stamp_gaps", "resets")
+WAIT_CHECK_S = 0.02
+SUCCESS = TransitionCallbackReturn.SUCCESS
 
 
 def _schedule(cfg: dict[str, Any], joint_names: tuple[str, ...]) -> DisturbanceSchedule:
@@ -117,38 +68,37 @@ def _schedule(cfg: dict[str, Any], joint_names: tuple[str, ...]) -> DisturbanceS
         raise ValueError(f"disturbances: {error}") from error
 
 
-class ComputedTorqueControllerNode(Node):
+class ComputedTorqueControllerNode(LifecycleNode):
     """All joints' computed-torque controller; see the module docstring."""
 
-    def __init__(self, node_name: str = "computed_torque_controller", **kwargs: Any) -> None:
+    def __init__(self, node_name: str = topics.COMPUTED_TORQUE_NODE, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
         cfg = declare(self, (model_param(),))
-        cfg.update(declare(self, base_params(cfg["model"])))
+        cfg.update(declare(self, computed_torque_params(cfg["model"])))
         self.joint_names = tuple(cfg["joint_names"])
         n = len(self.joint_names)
-        cfg.update(declare(self, joint_params(n)))
+        cfg.update(declare(self, computed_torque_joint_params(n)))
+        self._cfg = cfg
+        self._period_ns = int(round(cfg["control_period"] * 1e9))
         self.controller = self._build_controller(cfg)
-        self._horizons: dict[str, conversions.ReferenceHorizon] = {}
-        self._last_stamp_ns: int | None = None
-        self.diagnostics = NodeDiagnostics(self, BAD_KEYS, ("steps", "saturated",
-                                                            "references", "joint_samples"))
+        self.diagnostics = NodeDiagnostics(self, BAD_KEYS, OTHER_KEYS)
+        self.diagnostics.set_value("lifecycle", "unconfigured")
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._active = False
+        self._inputs: dict[str, ReferenceInput] = {}
         self._effort_pubs: dict[str, Any] = {}
-        self._state_pubs = {j: self.create_publisher(
-            JointState, f"/{j}/controller_state", telemetry_qos(cfg["record_depth"]))
-            for j in self.joint_names}
-        self.create_subscription(JointState, "/joint_states", self._on_states,
-                                 control_input_qos())
-        for joint in self.joint_names:
-            self.create_subscription(JointState, f"/{joint}/joint_state",
-                                     lambda _msg: self.diagnostics.count("joint_samples"),
-                                     control_input_qos())
-            self.create_subscription(JointTrajectory, f"/{joint}/reference",
-                                     lambda msg, j=joint: self._on_reference(j, msg),
-                                     reference_qos())
+        self._state_pubs: dict[str, Any] = {}
+        self._input_subs: list[Any] = []
+        self._wait_timer = None
+        self._now_ns = 0
+        self._last_stamp_ns: int | None = None
+        self._pending: conversions.JointSampleMsg | None = None
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.get_logger().info(
             f"computed torque ({cfg['model_knowledge']} model) for joints "
             f"{list(self.joint_names)}")
+        if cfg["autostart"]:
+            autostart(self)
 
     def _build_controller(self, cfg: dict[str, Any]) -> ComputedTorqueController:
         n = len(self.joint_names)
@@ -173,38 +123,103 @@ class ComputedTorqueControllerNode(Node):
                 return nominal
         return ComputedTorqueController(model, gains, conditions_at)
 
-    def _on_reference(self, joint: str, msg: JointTrajectory) -> None:
-        try:
-            horizon = conversions.parse_reference(msg, joint)
-        except BadInput as error:
-            self.diagnostics.bad_input(error.kind, f"/{joint}/reference rejected: {error}")
-            return
-        self._horizons[joint] = horizon
-        self.diagnostics.count("references")
-        if not self._effort_pubs and len(self._horizons) == len(self.joint_names):
-            # Offered only once every reference is held: a plant that waits for these
-            # publishers knows the controller can answer.
-            self._effort_pubs = {j: self.create_publisher(JointState, f"/{j}/effort",
-                                                          control_loop_qos())
-                                 for j in self.joint_names}
+    # --- lifecycle -------------------------------------------------------------------
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        depth = self._cfg["record_depth"]
+        self._state_pubs = {j: publisher(self, topics.computed_torque_state(j), depth)
+                            for j in self.joint_names}
+        self._input_subs = [subscription(self, topics.JOINT_STATES, self._on_states,
+                                            topics.CONTROL_INPUT)]
+        for joint in self.joint_names:
+            self._input_subs.append(subscription(
+                self, topics.joint_state(joint),
+                lambda _msg: self.diagnostics.count("joint_samples"), topics.CONTROL_INPUT))
+            self._inputs[joint] = ReferenceInput(self, joint, self.diagnostics,
+                                                 lambda: self._now_ns, self._on_reference,
+                                                 command_topic=None)
+        self.diagnostics.set_value("lifecycle", "inactive")
+        return SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._active = True
+        self._offer_efforts()
+        self.diagnostics.set_value("lifecycle", "active")
+        return SUCCESS
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._active = False
+        self._pending = None
+        self.diagnostics.set_value("lifecycle", "inactive")
+        return SUCCESS
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._destroy_interfaces()
+        self.diagnostics.set_value("lifecycle", "unconfigured")
+        return SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._destroy_interfaces()
+        return SUCCESS
+
+    def _destroy_interfaces(self) -> None:
+        subs = [*self._input_subs,
+                *(s for i in self._inputs.values() for s in i.subscriptions)]
+        for sub in subs:
+            self.destroy_subscription(sub)
+        for pub in (*self._state_pubs.values(), *self._effort_pubs.values()):
+            self.destroy_publisher(pub)
+        if self._wait_timer is not None:
+            self.destroy_timer(self._wait_timer)
+        self._wait_timer = None
+        self._active = False
+        self._inputs, self._effort_pubs, self._state_pubs, self._input_subs = {}, {}, {}, []
+
+    def _offer_efforts(self) -> None:
+        # Offered only once active with every reference: a plant that waits for these
+        # publishers knows the controller can answer.
+        held = self._inputs and all(i.trajectory for i in self._inputs.values())
+        if self._active and held and not self._effort_pubs:
+            self._effort_pubs = {j: publisher(self, topics.effort(j)) for j in self.joint_names}
+
+    # --- inputs and the step ---------------------------------------------------------
+
+    def _on_reference(self) -> None:
+        self._offer_efforts()
+        if self._pending is not None:
+            pending, self._pending = self._pending, None
+            self._step(pending)
 
     def _on_states(self, msg: JointState) -> None:
         try:
             state = conversions.parse_joint_states(msg, self.joint_names)
         except BadInput as error:
-            self.diagnostics.bad_input(error.kind, f"/joint_states rejected: {error}")
+            self.diagnostics.bad_input(error.kind, f"joint_states rejected: {error}")
+            return
+        self._now_ns = max(self._now_ns, state.stamp_ns)
+        if not self._active:
             return
         if self._last_stamp_ns is not None and state.stamp_ns <= self._last_stamp_ns:
             self.diagnostics.bad_input(conversions.STALE_STAMP, f"joint_states stamp "
                                        f"{state.stamp_ns} ns is not after the last answered "
                                        f"{self._last_stamp_ns} ns; ignored")
             return
-        refs = [self._horizons[j].lookup(state.stamp_ns) if j in self._horizons else None
-                for j in self.joint_names]
-        if not self._effort_pubs or any(ref is None for ref in refs):
+        self._step(state)
+
+    def _step(self, state: conversions.ArmStateMsg) -> None:
+        refs = []
+        for j, joint in enumerate(self.joint_names):
+            ref = self._inputs[joint].lookup(state.stamp_ns, state.positions[j],
+                                             state.velocities[j])
+            if ref is reference_input.WAIT:
+                self._wait(state)
+                return
+            refs.append(ref)
+        if not self._effort_pubs or any(ref is reference_input.MISSING for ref in refs):
             self.diagnostics.bad_input(MISSING_REFERENCE, f"no reference for every joint "
                                        f"at {state.stamp_ns} ns; no effort sent")
             return
+        self._check_period(state.stamp_ns)
         t_s = state.stamp_ns / conversions.NS_PER_S
         outputs = self.controller.compute(t_s, state.positions, state.velocities, refs, 0.0)
         self._last_stamp_ns = state.stamp_ns
@@ -219,12 +234,49 @@ class ComputedTorqueControllerNode(Node):
                 self.diagnostics.count("saturated")
         self.diagnostics.count("steps")
 
+    def _check_period(self, stamp_ns: int) -> None:
+        if self._last_stamp_ns is None:
+            return
+        delta = stamp_ns - self._last_stamp_ns
+        if delta == self._period_ns:
+            return
+        if delta % self._period_ns:
+            self.diagnostics.bad_input(PERIOD_MISMATCH, (
+                f"joint_states at {stamp_ns} ns is {delta} ns after the last answered, not a "
+                f"multiple of control_period ({self._period_ns} ns)"))
+        else:
+            self.diagnostics.count("stamp_gaps")
+            self.diagnostics.warn_limited("gap", (
+                f"{delta // self._period_ns - 1} steps missing before {stamp_ns} ns"))
+
+    def _wait(self, state: conversions.ArmStateMsg) -> None:
+        if self._pending is not state:
+            self.diagnostics.count("reference_waits")
+            self.diagnostics.warn_limited("reference_wait", (
+                f"joint_states at {state.stamp_ns} ns is past a reference stream's last "
+                "point: waiting for its next chunk"))
+        self._pending = state
+        if self._wait_timer is None:
+            self._wait_timer = self.create_timer(WAIT_CHECK_S, self._check_wait,
+                                                 clock=self._steady)
+
+    def _check_wait(self) -> None:
+        streams = all(i.stream_alive() for i in self._inputs.values())
+        if self._pending is None or not streams:
+            self.destroy_timer(self._wait_timer)
+            self._wait_timer = None
+            self._on_reference()
+
     def _on_reset(self, _request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:
         self.controller.reset()
         self._last_stamp_ns = None
+        self._now_ns = 0
+        self._pending = None
+        self.diagnostics.counters.reset(keep=("resets",))
+        self.diagnostics.count("resets")
         response.success = True
-        response.message = "computed torque: stamps accepted from 0"
+        response.message = "computed torque: statistics restarted, stamps accepted from 0"
         return response
 
 

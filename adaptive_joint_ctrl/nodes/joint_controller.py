@@ -1,11 +1,17 @@
-"""``joint_controller``: one joint's control law as a ROS 2 node.
+"""``joint_controller``: one joint's control law as a managed (lifecycle) ROS 2 node.
 
-Per state sample on ``/<joint>/joint_state`` it looks the reference up by the sample's
-stamp in the latched horizon from ``/<joint>/reference``, runs one step of its
-``JointLaw`` (any type of ``law_types()``, chosen by ``controller_type``) and publishes
-``/<joint>/effort`` stamped with the sample's stamp, plus ``/<joint>/controller_state``.
-It holds no clock of its own: the stamps are the time, so lockstep and realtime runs
-look the same to it. See docs/ros_interface.md.
+Per state sample on ``<joint>/joint_state`` it looks the reference up by the sample's
+stamp (``runtime/reference_input.py``: the generator's stream on ``<joint>/reference`` and
+trajectories sent to ``~/joint_trajectory``), runs one step of its ``JointLaw`` (any type
+of ``law_types()``, chosen by ``controller_type``) and publishes ``<joint>/effort``
+stamped with the sample's stamp, plus ``~/controller_state``. Its time is the stamps: it
+holds no clock of its own, so lockstep and realtime runs look the same to it.
+
+As ros2_control's controllers: ``unconfigured`` (parameters declared) -> ``inactive``
+(subscribed, no effort) -> ``active`` (answering). ``autostart`` makes it configure and
+activate itself at start-up. Consecutive answered stamps must be ``control_period``
+apart; a larger multiple is a gap (samples lost, a pause, a reactivation), reported and
+stepped as one period. See docs/ros_interface.md.
 """
 
 from __future__ import annotations
@@ -15,105 +21,88 @@ import time
 from typing import Any
 
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.node import Node
+from rclpy.clock import Clock, ClockType
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from std_srvs.srv import Trigger
 
-from adaptive_joint_ctrl.core.controllers import build_joint_law, law_types
+from adaptive_joint_ctrl.core.controllers import build_joint_law
 from adaptive_joint_ctrl.core.law import (
     InertiaEstimate,
     JointLaw,
     JointSample,
     inertia_estimate_from_params,
 )
-from adaptive_joint_ctrl.interface import conversions
-from adaptive_joint_ctrl.interface.conversions import BadInput, JointState, JointTrajectory
-from adaptive_joint_ctrl.interface.parameters import RosParam, law_params, refusal
-from adaptive_joint_ctrl.interface.topics import (
-    MAX_RECORD_DEPTH,
-    TELEMETRY_DEPTH,
-    control_input_qos,
-    control_loop_qos,
-    reference_qos,
-    telemetry_qos,
+from adaptive_joint_ctrl.interface import conversions, topics
+from adaptive_joint_ctrl.interface.conversions import BadInput, JointState
+from adaptive_joint_ctrl.interface.parameters import (
+    controller_law_params,
+    controller_params,
+    refusal,
+    specs_by_name,
 )
+from adaptive_joint_ctrl.runtime import reference_input
 from adaptive_joint_ctrl.runtime.diagnostics import LogHistogram, NodeDiagnostics
+from adaptive_joint_ctrl.runtime.endpoints import publisher, subscription
+from adaptive_joint_ctrl.runtime.lifecycle import autostart
 from adaptive_joint_ctrl.runtime.node_process import spin_node
 from adaptive_joint_ctrl.runtime.params import declare
+from adaptive_joint_ctrl.runtime.reference_input import MISSING_REFERENCE, ReferenceInput
 
-MISSING_REFERENCE = "missing_reference"
+PERIOD_MISMATCH = "period_mismatch"
 BAD_KEYS = (conversions.NON_FINITE, conversions.WRONG_JOINT, conversions.BAD_ARRAYS,
-            conversions.STALE_STAMP, conversions.MISSING_ACCELERATION, MISSING_REFERENCE)
+            conversions.STALE_STAMP, MISSING_REFERENCE, PERIOD_MISMATCH)
+OTHER_KEYS = ("steps", "saturated", "references", "trajectories", "resets",
+              "repeated_answers", "reference_waits", "stamp_gaps")
 # Coupled-joint samples kept for the chapter 5 estimate: it needs only the previous one.
 COUPLED_HISTORY = 16
+# While a state waits for the next window of the reference stream: how often to check
+# that the stream still has a publisher (else its last point is held), s.
+WAIT_CHECK_S = 0.02
+SUCCESS = TransitionCallbackReturn.SUCCESS
 
 
-def node_params() -> tuple[RosParam, ...]:
-    """The controller's own parameters (the law's come from its type)."""
-    return (
-        RosParam("joint", "", "name of the joint this node controls", read_only=True),
-        RosParam("controller_type", "thesis_adaptive", "law type, a key of law_types()",
-                 choices=tuple(sorted(law_types())), read_only=True),
-        RosParam("control_period", 0.001, "dt the law integrates over, s", 1e-6, 10.0),
-        RosParam("extra_subscribers", 0, "readers (recorder, collector) of "
-                 "/<joint>/controller_state, and of /<joint>/effort besides the plant, that "
-                 "must have matched before the first answer", 0, 100, read_only=True),
-        RosParam("record_depth", TELEMETRY_DEPTH, "keep-last depth of the "
-                 "/<joint>/controller_state writer: how many steps a passive reader may "
-                 "fall behind without a loss", 1, MAX_RECORD_DEPTH, read_only=True),
-    )
-
-
-class JointControllerNode(Node):
+class JointControllerNode(LifecycleNode):
     """One joint's controller; see the module docstring and docs/ros_interface.md."""
 
     def __init__(self, node_name: str = "joint_controller", **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
-        own = declare(self, node_params())
+        own = declare(self, controller_params())
         self.joint = own["joint"]
         if not self.joint:
             raise ValueError("parameter 'joint' is required (the joint this node controls)")
         self.controller_type = own["controller_type"]
         self._dt = own["control_period"]
+        self._period_ns = int(round(self._dt * 1e9))
         self._extra_subscribers = own["extra_subscribers"]
-        self._law_params = {p.name: p for p in law_params(self.controller_type)}
-        self._law_params["inertia_estimate.coupled_joint"] = RosParam(
-            "inertia_estimate.coupled_joint", "", "coupled joint (fixed at start-up)",
-            read_only=True)
+        self._record_depth = own["record_depth"]
+        self._law_params = specs_by_name(controller_law_params(self.controller_type))
         self._law_values = declare(self, self._law_params.values())
         self._law = self._build_law(self._law_values)
         self._estimate = self._build_estimate(self._law_values)
-        self._horizon: conversions.ReferenceHorizon | None = None
-        self._last_stamp_ns: int | None = None
-        self._previous_stamp_ns: int | None = None
-        self._pending: conversions.JointSampleMsg | None = None
-        # A sample that came before every reader of the answers matched (they would lose
-        # the answer), and the timer that answers it once they have.
-        self._held_for_readers: conversions.JointSampleMsg | None = None
-        self._readers_timer = self.create_timer(0.01, self._check_readers)
-        self._coupled_positions: dict[int, float] = {}
+        if self.coupled_joint == self.joint:
+            raise ValueError("inertia_estimate.coupled_joint must name another joint")
         # Wall time of the step, and this thread's CPU time in it: their p99s differ by
         # the preemptions of a loaded machine (docs/performance.md).
         self._compute_ns = LogHistogram()
         self._compute_cpu_ns = LogHistogram()
-        self.diagnostics = NodeDiagnostics(self, BAD_KEYS, ("steps", "saturated",
-                                                            "references", "resets",
-                                                            "repeated_answers"),
+        self.diagnostics = NodeDiagnostics(self, BAD_KEYS, OTHER_KEYS,
                                            refresh=self._report_timing)
-        self._effort_pub = None
+        self.diagnostics.set_value("lifecycle", "unconfigured")
         self._effort_buffer = conversions.EffortBuffer(self.joint)
         self._state_buffer = conversions.ControllerStateBuffer()
-        self._state_pub = self.create_publisher(
-            JointState, f"/{self.joint}/controller_state", telemetry_qos(own["record_depth"]))
-        self.create_subscription(JointState, f"/{self.joint}/joint_state", self._on_state,
-                                 control_input_qos())
-        self.create_subscription(JointTrajectory, f"/{self.joint}/reference",
-                                 self._on_reference, reference_qos())
-        self._subscribe_coupled()
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._clear_interfaces()
+        self._clear_stamps()
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.get_logger().info(
-            f"controlling joint {self.joint!r} with {self.controller_type} "
-            f"dt = {self._dt} s; {self._coupling_text()}")
+            f"joint {self.joint!r}, {self.controller_type}, dt = {self._dt} s; "
+            f"{self._coupling_text()}")
+        if own["autostart"]:
+            autostart(self)
+        else:
+            self.get_logger().info("unconfigured: waiting for `ros2 lifecycle set` "
+                                   "(or autostart:=true)")
 
     # --- configuration -------------------------------------------------------------
 
@@ -136,43 +125,28 @@ class JointControllerNode(Node):
         if self.coupled_joint is None:
             return f"constant inertia estimate {self._estimate()} kg m^2: decentralized"
         return (f"inertia estimate coupled to joint {self.coupled_joint!r}: subscribes to "
-                f"/{self.coupled_joint}/joint_state and uses its previous-sample position")
-
-    def _subscribe_coupled(self) -> None:
-        coupled = self.coupled_joint
-        if coupled is None:
-            return
-        if coupled == self.joint:
-            raise ValueError("inertia_estimate.coupled_joint must name another joint")
-        self.create_subscription(JointState, f"/{coupled}/joint_state", self._on_coupled,
-                                 control_input_qos())
+                f"{self.coupled_joint}/joint_state and uses its previous-sample position")
 
     def _on_set_parameters(self, params: list) -> SetParametersResult:
         values = dict(self._law_values)
-        period = self._dt
         for param in params:
             spec = self._law_params.get(param.name)
-            if param.name == "control_period":
-                spec = node_params()[2]
             if spec is None:
                 continue  # read-only and unknown names are refused by rclpy itself
             reason = refusal(spec, param.value)
             if reason:
                 return SetParametersResult(successful=False, reason=f"{param.name}: {reason}")
-            if param.name == "control_period":
-                period = param.value
-            else:
-                values[param.name] = param.value
+            values[param.name] = param.value
         try:
             law = self._build_law(values)
             estimate = self._build_estimate(values)
         except ValueError as error:
             return SetParametersResult(successful=False, reason=str(error))
-        self._apply(values, law, estimate, period)
+        self._apply(values, law, estimate)
         return SetParametersResult(successful=True)
 
-    def _apply(self, values: dict[str, Any], law: JointLaw, estimate: InertiaEstimate | None,
-               period: float) -> None:
+    def _apply(self, values: dict[str, Any], law: JointLaw,
+               estimate: InertiaEstimate | None) -> None:
         """New parameters from the next step on, keeping the adaptation state."""
         if values != self._law_values:
             if hasattr(self._law, "config") and type(getattr(law, "config", None)) is type(
@@ -184,23 +158,102 @@ class JointControllerNode(Node):
                 self._law = law
         self._law_values = values
         self._estimate = estimate
-        self._dt = period
+
+    # --- lifecycle -------------------------------------------------------------------
+
+    def _clear_interfaces(self) -> None:
+        self._active = False
+        self.reference: ReferenceInput | None = None
+        self._effort_pub = None
+        self._state_pub = None
+        self._readers_timer = None
+        self._wait_timer = None
+        self._input_subs: list[Any] = []
+
+    def _clear_stamps(self) -> None:
+        self._now_ns = 0
+        self._last_stamp_ns: int | None = None
+        self._previous_stamp_ns: int | None = None
+        # The stamp whose spacing from the last answered one was checked (a sample that
+        # waits is checked once).
+        self._checked_ns: int | None = None
+        self._pending: conversions.JointSampleMsg | None = None
+        # A sample that came before every reader of the answers matched (they would lose
+        # the answer), and the timer that answers it once they have.
+        self._held_for_readers: conversions.JointSampleMsg | None = None
+        self._coupled_positions: dict[int, float] = {}
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._state_pub = publisher(self, topics.CONTROLLER_STATE, self._record_depth)
+        self._input_subs = [subscription(self, topics.joint_state(self.joint),
+                                            self._on_state, topics.CONTROL_INPUT)]
+        if self.coupled_joint is not None:
+            self._input_subs.append(subscription(
+                self, topics.joint_state(self.coupled_joint), self._on_coupled,
+                topics.CONTROL_INPUT))
+        self.reference = ReferenceInput(self, self.joint, self.diagnostics,
+                                        lambda: self._now_ns, self._on_reference)
+        self._readers_timer = self.create_timer(0.01, self._check_readers, clock=self._steady)
+        self._transition("inactive")
+        return SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._active = True
+        self._offer_effort()
+        self._transition("active")
+        return SUCCESS
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._active = False
+        self._pending = self._held_for_readers = None
+        self._transition("inactive")
+        return SUCCESS
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._destroy_interfaces()
+        self._transition("unconfigured")
+        return SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._destroy_interfaces()
+        self._transition("finalized")
+        return SUCCESS
+
+    def _transition(self, label: str) -> None:
+        self.diagnostics.set_value("lifecycle", label)
+        note = {"inactive": ": subscribed, no effort", "active": ": answering states"}
+        self.get_logger().info(f"{label}{note.get(label, '')}")
+
+    def _destroy_interfaces(self) -> None:
+        for sub in (*self._input_subs,
+                    *(() if self.reference is None else self.reference.subscriptions)):
+            self.destroy_subscription(sub)
+        for pub in (self._effort_pub, self._state_pub):
+            if pub is not None:
+                self.destroy_publisher(pub)
+        for timer in (self._readers_timer, self._wait_timer):
+            if timer is not None:
+                self.destroy_timer(timer)
+        self._clear_interfaces()
+        self._clear_stamps()
+
+    def _offer_effort(self) -> None:
+        # Offered only once active with a reference: a plant that waits for this publisher
+        # to match knows the controller can answer.
+        ready = self._active and self.reference is not None and self.reference.trajectory
+        if ready and self._effort_pub is None:
+            self._effort_pub = publisher(self, topics.effort(self.joint))
 
     # --- inputs ----------------------------------------------------------------------
 
-    def _on_reference(self, msg: JointTrajectory) -> None:
-        try:
-            horizon = conversions.parse_reference(msg, self.joint)
-        except BadInput as error:
-            self.diagnostics.bad_input(error.kind, f"reference rejected: {error}")
-            return
-        self._horizon = horizon
-        self.diagnostics.count("references")
-        if self._effort_pub is None:
-            # Offered only once a reference is held: a plant that waits for this
-            # publisher to match knows the controller can answer.
-            self._effort_pub = self.create_publisher(JointState, f"/{self.joint}/effort",
-                                                     control_loop_qos())
+    def _on_reference(self) -> None:
+        self._offer_effort()
+        self._retry_pending()
+
+    def _retry_pending(self) -> None:
+        if self._pending is not None:
+            pending, self._pending = self._pending, None
+            self._step(pending)
 
     def _on_coupled(self, msg: JointState) -> None:
         try:
@@ -211,15 +264,17 @@ class JointControllerNode(Node):
         self._coupled_positions[sample.stamp_ns] = sample.position
         if len(self._coupled_positions) > COUPLED_HISTORY:
             del self._coupled_positions[min(self._coupled_positions)]
-        if self._pending is not None:
-            pending, self._pending = self._pending, None
-            self._step(pending)
+        self._retry_pending()
 
     def _on_state(self, msg: JointState) -> None:
         try:
             sample = conversions.parse_single_joint_state(msg, self.joint)
         except BadInput as error:
             self.diagnostics.bad_input(error.kind, f"joint_state rejected: {error}")
+            return
+        if sample.stamp_ns > self._now_ns:
+            self._now_ns = sample.stamp_ns
+        if not self._active:
             return
         if sample.stamp_ns == self._last_stamp_ns:
             self._repeat_answer()
@@ -261,6 +316,25 @@ class JointControllerNode(Node):
         if held is not None:
             self._step(held)
 
+    def _wait_for_stream(self, sample: conversions.JointSampleMsg) -> None:
+        if self._pending is not sample:
+            self.diagnostics.count("reference_waits")
+            self.diagnostics.warn_limited("reference_wait", (
+                f"state at {sample.stamp_ns} ns is past the reference stream's last point "
+                f"({self.reference.trajectory.last_ns} ns): waiting for its next window"))
+        self._pending = sample
+        if self._wait_timer is None:
+            self._wait_timer = self.create_timer(WAIT_CHECK_S, self._check_wait,
+                                                 clock=self._steady)
+
+    def _check_wait(self) -> None:
+        """A state waits for the stream's next window; once the stream has no publisher
+        the trajectory's last point is held instead."""
+        if self._pending is None or not self.reference.stream_alive():
+            self.destroy_timer(self._wait_timer)
+            self._wait_timer = None
+            self._retry_pending()
+
     # --- the step --------------------------------------------------------------------
 
     def _inertia(self, stamp_ns: int) -> float | None:
@@ -270,10 +344,30 @@ class JointControllerNode(Node):
         if self.coupled_joint is None:
             return self._estimate()
         # As DecentralizedController: the previous step's coupled position, or the
-        # current one at the first step.
+        # current one at the first step (and after a gap).
         wanted = self._previous_stamp_ns if self._previous_stamp_ns is not None else stamp_ns
         position = self._coupled_positions.get(wanted)
         return None if position is None else self._estimate(position)
+
+    def _check_period(self, stamp_ns: int) -> None:
+        """Consecutive answered stamps are one control period apart; report what is not.
+        Either way the law steps one period: a gap is never integrated as one long step."""
+        if self._last_stamp_ns is None:
+            return
+        delta = stamp_ns - self._last_stamp_ns
+        if delta == self._period_ns:
+            return
+        if delta % self._period_ns:
+            self.diagnostics.bad_input(PERIOD_MISMATCH, (
+                f"state at {stamp_ns} ns is {delta} ns after the last answered, not a "
+                f"multiple of control_period ({self._period_ns} ns): the plant runs another "
+                "period"))
+            return
+        self.diagnostics.count("stamp_gaps")
+        self.diagnostics.warn_limited("gap", (
+            f"{delta // self._period_ns - 1} steps missing before the state at {stamp_ns} "
+            "ns (lost samples, a pause or a reactivation): stepped as one period"))
+        self._previous_stamp_ns = None
 
     def _step(self, sample: conversions.JointSampleMsg) -> None:
         # The CPU clock outside the wall window: reading it is a system call (no vDSO).
@@ -283,12 +377,17 @@ class JointControllerNode(Node):
         # us when the caches are cold, as they are in a loaded node (docs/performance.md).
         # So an exact point straight from the dict, 1.0 without calling _inertia, and the
         # JointSample by tuple.__new__ (the namedtuple's own __new__ is a Python function).
-        ref = None if self._horizon is None else (
-            self._horizon.points.get(sample.stamp_ns) or self._horizon.lookup(sample.stamp_ns))
-        if ref is None or self._effort_pub is None:
-            self.diagnostics.bad_input(
-                MISSING_REFERENCE, f"no reference at {sample.stamp_ns} ns; no effort sent")
-            return
+        trajectory = self.reference.trajectory
+        ref = None if trajectory is None else trajectory.points.get(sample.stamp_ns)
+        if ref is None:
+            ref = self.reference.lookup(sample.stamp_ns, sample.position, sample.velocity)
+            if ref is reference_input.WAIT:
+                self._wait_for_stream(sample)
+                return
+            if ref is reference_input.MISSING or self._effort_pub is None:
+                self.diagnostics.bad_input(
+                    MISSING_REFERENCE, f"no reference at {sample.stamp_ns} ns; no effort sent")
+                return
         if self._readers_timer is not None:
             self._held_for_readers = sample
             return
@@ -296,6 +395,15 @@ class JointControllerNode(Node):
         if inertia is None:
             self._pending = sample
             return
+        if (sample.stamp_ns - self._period_ns != self._last_stamp_ns
+                and sample.stamp_ns != self._checked_ns):
+            self._checked_ns = sample.stamp_ns
+            self._check_period(sample.stamp_ns)
+            if self._estimate is not None:
+                inertia = self._inertia(sample.stamp_ns)
+                if inertia is None:
+                    self._pending = sample
+                    return
         out = self._law.compute(tuple.__new__(JointSample, (
             sample.position, sample.velocity, ref.position, ref.velocity, ref.acceleration,
             inertia)), self._dt)
@@ -325,12 +433,14 @@ class JointControllerNode(Node):
     def _on_reset(self, _request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:
         self._law.reset()
-        self._last_stamp_ns = None
-        self._previous_stamp_ns = None
-        self._pending = None
+        self._clear_stamps()
+        self._compute_ns.reset()
+        self._compute_cpu_ns.reset()
+        self.diagnostics.counters.reset(keep=("resets",))
         self.diagnostics.count("resets")
         response.success = True
-        response.message = f"{self.joint}: adaptation zeroed, stamps accepted from 0"
+        response.message = (f"{self.joint}: adaptation zeroed, statistics restarted, stamps "
+                            "accepted from 0")
         self.get_logger().info(response.message)
         return response
 

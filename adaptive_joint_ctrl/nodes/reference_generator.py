@@ -1,11 +1,18 @@
-"""``reference_generator``: publishes each joint's reference horizon, latched.
+"""``reference_generator``: each joint's reference as a rolling horizon on the plant's clock.
 
 For every joint it samples a source object (``sample(t) -> ReferenceSample``) at the
-control instants ``t_k = k * control_period``, ``k = 0 .. N`` with
-``N = round(duration / control_period)``, and publishes them as one
-``trajectory_msgs/JointTrajectory`` on ``/<joint>/reference`` (transient-local), with
-``header.stamp = 0`` and ``time_from_start = t_k`` in integer ns. A controller then finds
-the exact point of every state stamp. Changing a parameter republishes the horizon.
+control instants ``t_k = k * control_period`` (evaluated as the offline runner does) and
+publishes them on ``<joint>/reference`` as ``trajectory_msgs/JointTrajectory`` chunks of
+``horizon_chunk`` each, stamped with their first point's ``t_k``, ``time_from_start`` in
+integer ns. It keeps the stream ``horizon`` ahead of its clock, which is the plant's
+(``use_sim_time``, required), and the publisher keeps the chunks from just behind the clock
+to the end (transient-local), so a controller started late gets the whole horizon. Memory
+and the work per step stay bounded however long the run: nothing beyond the horizon is
+ever built.
+
+After ``duration`` the reference holds its last point (zero velocity and acceleration). A
+change of a parameter, or the clock going back (a plant reset), starts the stream again
+from the clock's time.
 
 Sources (``source`` parameter): ``cycloid`` (eq. 4.3, ``cycloid.*`` parameters) and
 ``bag`` (issue 4: ``bag.path`` and ``bag.topic``, loaded by
@@ -14,29 +21,34 @@ Sources (``source`` parameter): ``cycloid`` (eq. 4.3, ``cycloid.*`` parameters) 
 
 from __future__ import annotations
 
+import math
 import sys
-from collections.abc import Sequence
 from typing import Any, Protocol
 
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from adaptive_joint_ctrl.core.reference import CycloidReference, ReferenceSample
-from adaptive_joint_ctrl.interface import conversions
-from adaptive_joint_ctrl.interface.conversions import JointTrajectory
+from adaptive_joint_ctrl.interface import conversions, topics
 from adaptive_joint_ctrl.interface.parameters import (
-    MAX_REFERENCE_POINTS,
-    RosParam,
-    reference_points_refusal,
+    reference_joint_params,
+    reference_params,
     refusal,
+    specs_by_name,
 )
-from adaptive_joint_ctrl.interface.topics import reference_qos
 from adaptive_joint_ctrl.runtime.diagnostics import NodeDiagnostics
+from adaptive_joint_ctrl.runtime.endpoints import publisher
 from adaptive_joint_ctrl.runtime.node_process import spin_node
 from adaptive_joint_ctrl.runtime.params import declare
-from plant_sim.model import Puma560TwoLink
 
-SOURCES = ("cycloid", "bag")
+# How often the stream is topped up to the horizon, wall s.
+TOP_UP_PERIOD_S = 0.01
+# Chunks the publisher keeps behind its clock, besides the horizon's.
+CHUNKS_BEHIND = 2
+SIM_TIME_REFUSAL = (
+    "use_sim_time must be true: the reference follows the plant's clock (its clock topic); "
+    "the generated params files set it")
 
 
 class ReferenceSource(Protocol):
@@ -46,71 +58,95 @@ class ReferenceSource(Protocol):
         """Reference at ``t``."""
 
 
-def base_params() -> tuple[RosParam, ...]:
-    return (
-        RosParam("joints", list(Puma560TwoLink().joint_names), "joints to publish",
-                 read_only=True),
-        RosParam("source", "cycloid", "where the reference comes from", choices=SOURCES,
-                 read_only=True),
-        RosParam("control_period", 0.001, "spacing of the horizon points, s", 1e-6, 10.0),
-        RosParam("duration", 3.0, "horizon length from t = 0, s; at most "
-                 f"{MAX_REFERENCE_POINTS} points (duration / control_period)", 0.0, 1e6),
-        RosParam("cycloid.period", 1.0, "cycloid motion time p, s", 1e-6, 1e6),
-        RosParam("cycloid.t0", 0.0, "cycloid start time, s", -1e6, 1e6),
-        RosParam("bag.path", "", "bag to take the reference from (source = bag)",
-                 read_only=True),
-        RosParam("bag.topic", "/joint_states", "topic of that bag (source = bag)",
-                 read_only=True),
-    )
-
-
-def joint_params(joints: Sequence[str]) -> tuple[RosParam, ...]:
-    params = []
-    for joint in joints:
-        params.append(RosParam(f"cycloid.{joint}.start", 0.0, f"{joint} start angle, rad",
-                               -100.0, 100.0))
-        params.append(RosParam(f"cycloid.{joint}.goal", 0.0, f"{joint} goal angle, rad",
-                               -100.0, 100.0))
-    return tuple(params)
-
-
-def horizon(source: ReferenceSource, period_s: float, n_steps: int
-            ) -> tuple[list[int], list[ReferenceSample]]:
-    """Points at ``t_k = k * period_s`` (float, exactly as the offline runner evaluates
-    it) for ``k = 0 .. n_steps``, with their instants in integer ns."""
-    period_ns = int(round(period_s * 1e9))
-    times = [k * period_ns for k in range(n_steps + 1)]
-    samples = [source.sample(k * period_s) for k in range(n_steps + 1)]
-    return times, samples
+def chunks_kept(values: dict[str, Any]) -> int:
+    """Messages the publisher keeps: the horizon's chunks and ``CHUNKS_BEHIND``."""
+    return math.ceil(values["horizon"] / values["horizon_chunk"] - 1e-9) + CHUNKS_BEHIND
 
 
 class ReferenceGeneratorNode(Node):
-    """Publishes the latched reference horizons; see the module docstring."""
+    """Publishes the rolling horizons; see the module docstring."""
 
-    def __init__(self, node_name: str = "reference_generator", **kwargs: Any) -> None:
+    def __init__(self, node_name: str = topics.REFERENCE_NODE, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
-        self._params = {p.name: p for p in base_params()}
-        values = declare(self, base_params())
+        self._params = specs_by_name(reference_params())
+        values = declare(self, reference_params())
         self.joints = tuple(values["joints"])
-        self._params.update({p.name: p for p in joint_params(self.joints)})
-        values.update(declare(self, joint_params(self.joints)))
-        too_long = reference_points_refusal(values["duration"], values["control_period"])
-        if too_long:
-            raise ValueError(too_long)
+        self._params.update(specs_by_name(reference_joint_params(self.joints)))
+        values.update(declare(self, reference_joint_params(self.joints)))
+        if not self.get_parameter("use_sim_time").value:
+            raise ValueError(SIM_TIME_REFUSAL)
+        if chunks_kept(values) > topics.STREAM_DEPTH:
+            raise ValueError(f"horizon / horizon_chunk makes {chunks_kept(values)} chunks; a "
+                             f"reader keeps {topics.STREAM_DEPTH}: make the chunks longer")
         self._values = values
-        self.diagnostics = NodeDiagnostics(self, (), ("publications",))
-        self._pubs = {j: self.create_publisher(JointTrajectory, f"/{j}/reference",
-                                               reference_qos()) for j in self.joints}
+        self._period_ns = int(round(values["control_period"] * 1e9))
+        self._chunk_steps = max(1, round(values["horizon_chunk"] / values["control_period"]))
+        self._horizon_steps = max(1, round(values["horizon"] / values["control_period"]))
+        self.diagnostics = NodeDiagnostics(self, (), ("publications", "restarts"))
+        depth = chunks_kept(values)
+        self._pubs = {j: publisher(self, topics.reference(j), depth=depth)
+                      for j in self.joints}
         self._sources = self._build_sources(values)
-        self.publish_all()
+        self._next_k = 0
+        self._clock_ns = self._now_ns()
+        self._top_up()
+        self.get_logger().info(
+            f"streaming {list(self.joints)} ({values['source']}) {values['horizon']} s ahead "
+            f"of the plant's clock in chunks of {self._chunk_steps} points")
+        self.create_timer(TOP_UP_PERIOD_S, self._on_timer,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._on_parameters_set)
 
+    def _now_ns(self) -> int:
+        return self.get_clock().now().nanoseconds
+
+    def _on_timer(self) -> None:
+        now = self._now_ns()
+        if now < self._clock_ns:
+            self._restart(now, "the clock went back")
+        self._clock_ns = now
+        self._top_up()
+
+    def _restart(self, now_ns: int, why: str) -> None:
+        """The stream again from the clock's step: a controller's next chunk replaces what
+        it holds from there on."""
+        self._next_k = now_ns // self._period_ns
+        self.diagnostics.count("restarts")
+        self.get_logger().info(f"{why}: the horizon again from {now_ns / 1e9:.6f} s")
+
+    def _top_up(self) -> None:
+        """Publish chunks until the stream reaches ``horizon`` past the clock."""
+        last_k = self._clock_ns // self._period_ns + self._horizon_steps
+        while self._next_k <= last_k:
+            first, self._next_k = self._next_k, self._next_k + self._chunk_steps
+            self._publish_chunk(first, self._next_k - 1)
+
+    def _publish_chunk(self, first_k: int, last_k: int) -> None:
+        steps = range(first_k, last_k + 1)
+        times = [k * self._period_ns for k in steps]
+        for joint in self.joints:
+            samples = [self._sample(joint, k) for k in steps]
+            self._pubs[joint].publish(conversions.reference_msg(joint, times[0], times,
+                                                                samples))
+        self.diagnostics.count("publications")
+
+    def _sample(self, joint: str, k: int) -> ReferenceSample:
+        """The source at ``t_k`` (the float product the offline runner evaluates), held
+        at its value at ``duration`` after it."""
+        period = self._values["control_period"]
+        end_k = round(self._values["duration"] / period)
+        source = self._sources[joint]
+        if end_k and k > end_k:
+            return ReferenceSample(source.sample(end_k * period).position, 0.0, 0.0)
+        return source.sample(k * period)
+
     def _on_parameters_set(self, params: list) -> None:
         # Only the reference's own: spin_node declaring realtime_priority after start-up
-        # republished the horizons, and a recorder that had just subscribed took both.
+        # would otherwise restart the stream.
         if any(param.name in self._params for param in params):
-            self.publish_all()
+            self._restart(self._now_ns(), "new parameters")
+            self._top_up()
 
     def _build_sources(self, values: dict[str, Any]) -> dict[str, ReferenceSource]:
         if values["source"] == "bag":
@@ -120,12 +156,8 @@ class ReferenceGeneratorNode(Node):
                 for j in self.joints}
 
     def _bag_sources(self, values: dict[str, Any]) -> dict[str, ReferenceSource]:
-        # Issue 4 plugs the bag source in here.
-        try:
-            from adaptive_joint_ctrl.bags.bag_reference import load_bag_reference
-        except ImportError as error:
-            raise ValueError("source 'bag' needs adaptive_joint_ctrl.bags.bag_reference, which "
-                             "is not installed") from error
+        from adaptive_joint_ctrl.bags.bag_reference import load_bag_reference
+
         if not values["bag.path"]:
             raise ValueError("source 'bag' needs the bag.path parameter")
         sources = load_bag_reference(values["bag.path"], values["bag.topic"], self.joints)
@@ -134,6 +166,8 @@ class ReferenceGeneratorNode(Node):
     def _on_set_parameters(self, params: list) -> SetParametersResult:
         values = dict(self._values)
         for param in params:
+            if param.name == "use_sim_time" and not param.value:
+                return SetParametersResult(successful=False, reason=SIM_TIME_REFUSAL)
             spec = self._params.get(param.name)
             if spec is None:
                 continue
@@ -141,26 +175,12 @@ class ReferenceGeneratorNode(Node):
             if reason:
                 return SetParametersResult(successful=False, reason=f"{param.name}: {reason}")
             values[param.name] = param.value
-        too_long = reference_points_refusal(values["duration"], values["control_period"])
-        if too_long:
-            return SetParametersResult(successful=False, reason=too_long)
         try:
             sources = self._build_sources(values)
         except ValueError as error:
             return SetParametersResult(successful=False, reason=str(error))
         self._values, self._sources = values, sources
         return SetParametersResult(successful=True)
-
-    def publish_all(self) -> None:
-        """Publish every joint's horizon from the current parameters."""
-        period = self._values["control_period"]
-        n_steps = int(round(self._values["duration"] / period))
-        for joint in self.joints:
-            times, samples = horizon(self._sources[joint], period, n_steps)
-            self._pubs[joint].publish(conversions.reference_msg(joint, 0, times, samples))
-        self.diagnostics.count("publications")
-        self.get_logger().info(f"published {n_steps + 1} reference points per joint for "
-                               f"{list(self.joints)} ({self._values['source']})")
 
 
 def main(args: list[str] | None = None) -> None:

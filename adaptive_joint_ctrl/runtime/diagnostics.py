@@ -3,7 +3,10 @@
 ``Counters`` and ``RateLimiter`` are plain Python (unit-testable without ROS);
 ``NodeDiagnostics`` binds them to a node: one warning per counter key per
 ``warn_period_s`` (with how many were suppressed), and a ``DiagnosticArray`` on
-``/diagnostics`` every ``publish_period_s`` of wall time and on demand.
+``/diagnostics`` every ``publish_period_s`` of wall time and on demand. The status is named
+by the node's full name (``/arm1/plant_sim``) and stamped by the node's clock (sim time
+under ``use_sim_time``); its timer runs on the steady clock, so a node still reports once
+the sim clock has stopped at the end of a run.
 """
 
 from __future__ import annotations
@@ -12,12 +15,12 @@ import math
 import time
 from collections.abc import Callable, Mapping
 
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from adaptive_joint_ctrl.interface import conversions
-from adaptive_joint_ctrl.interface.topics import default_qos
-
-DIAGNOSTICS_TOPIC = "/diagnostics"
+from adaptive_joint_ctrl.interface.topics import DIAGNOSTICS
+from adaptive_joint_ctrl.runtime.endpoints import publisher
 
 
 class RateLimiter:
@@ -74,9 +77,11 @@ class Counters:
     def any_bad(self) -> bool:
         return any(self._values.get(key, 0) for key in self.bad_keys)
 
-    def reset(self) -> None:
+    def reset(self, keep: tuple[str, ...] = ()) -> None:
+        """Zero every counter but those in ``keep``."""
         for key in self._values:
-            self._values[key] = 0
+            if key not in keep:
+                self._values[key] = 0
 
 
 class LogHistogram:
@@ -163,9 +168,9 @@ class NodeDiagnostics:
         self._limiter = RateLimiter(warn_period_s)
         self._values: dict[str, str] = {}
         self._error = ""
-        self._publisher = node.create_publisher(
-            conversions.DiagnosticArray, DIAGNOSTICS_TOPIC, default_qos())
-        self._timer = node.create_timer(publish_period_s, self._publish_periodically)
+        self._publisher = publisher(node, DIAGNOSTICS)
+        self._timer = node.create_timer(publish_period_s, self._publish_periodically,
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     @property
     def name(self) -> str:
@@ -234,8 +239,5 @@ class NodeDiagnostics:
 
     def destroy(self) -> None:
         self._node.destroy_timer(self._timer)
-
-
-        # The signal handler's own shutdown raced ours; the context is down either way.
 
 

@@ -14,7 +14,7 @@ from collections.abc import Callable, Mapping, Sequence
 
 from rclpy.node import Node
 
-from adaptive_joint_ctrl.interface.parameters import RosParam
+from adaptive_joint_ctrl.interface.parameters import realtime_priority_param
 from adaptive_joint_ctrl.runtime import scheduling
 from adaptive_joint_ctrl.runtime.diagnostics import NodeDiagnostics
 from adaptive_joint_ctrl.runtime.params import declare
@@ -190,14 +190,6 @@ def freeze_start_up_objects() -> None:
     """
     gc.collect()
     gc.freeze()
-
-
-def realtime_priority_param() -> RosParam:
-    """The ``realtime_priority`` parameter every node process declares."""
-    return RosParam("realtime_priority", 0, "SCHED_FIFO priority of every thread of this "
-                    "process (1 to 98; 0 keeps the default scheduler): for the realtime "
-                    "mode, see docs/ros_interface.md", 0, scheduling.MAX_PRIORITY,
-                    read_only=True)
 
 
 def apply_realtime_priority(node: Node) -> int:

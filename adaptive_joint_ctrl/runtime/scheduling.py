@@ -19,9 +19,7 @@ from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-# 99 is left to the kernel's own real-time threads (watchdogs, migration), as
-# realtime_tools does.
-MAX_PRIORITY = 98
+from adaptive_joint_ctrl.interface.parameters import MAX_REALTIME_PRIORITY as MAX_PRIORITY
 
 
 def thread_ids(pid: int | str = "self") -> list[int]:

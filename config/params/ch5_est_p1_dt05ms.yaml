@@ -1,7 +1,7 @@
 # Generated from config/scenarios/ch5_est_p1_dt05ms.yaml by
 #   python -m adaptive_joint_ctrl.interface.params_files --write
 # Do not edit: a test checks this file against the scenario.
-plant_sim:
+/**/plant_sim:
   ros__parameters:
     joint_names:
     - shoulder
@@ -32,8 +32,9 @@ plant_sim:
     - -1.5707963267948966
     - 0.0
     disturbances: '[]'
-reference_generator:
+/**/reference_generator:
   ros__parameters:
+    use_sim_time: true
     joints:
     - shoulder
     - elbow
@@ -46,11 +47,12 @@ reference_generator:
     cycloid.shoulder.goal: 0.0
     cycloid.elbow.start: 0.0
     cycloid.elbow.goal: 1.5707963267948966
-shoulder_controller:
+/**/shoulder_controller:
   ros__parameters:
     joint: shoulder
     controller_type: thesis_adaptive
     control_period: 0.0005
+    autostart: true
     p2: 8000.0
     p3: 800.0
     c0: 1.0
@@ -71,11 +73,12 @@ shoulder_controller:
     inertia_estimate.constant: 7.55248
     inertia_estimate.cos_coefficient: 5.85248
     inertia_estimate.coupled_joint: elbow
-elbow_controller:
+/**/elbow_controller:
   ros__parameters:
     joint: elbow
     controller_type: thesis_adaptive
     control_period: 0.0005
+    autostart: true
     p2: 8000.0
     p3: 800.0
     c0: 4.0

@@ -1,7 +1,7 @@
 # Generated from config/scenarios/sim4_all.yaml by
 #   python -m adaptive_joint_ctrl.interface.params_files --write
 # Do not edit: a test checks this file against the scenario.
-plant_sim:
+/**/plant_sim:
   ros__parameters:
     joint_names:
     - shoulder
@@ -34,8 +34,9 @@ plant_sim:
     disturbances: '[{"type": "payload_change", "t_s": 1.5, "payload_kg": 0.0}, {"type": "gravity_scale",
       "t_s": 2.0, "scale": 0.5}, {"type": "random_torque", "t_start_s": 0.9, "t_end_s": 1.6, "amplitude":
       10.0, "distribution": "uniform", "hold_s": 0.01, "seed": 4}]'
-reference_generator:
+/**/reference_generator:
   ros__parameters:
+    use_sim_time: true
     joints:
     - shoulder
     - elbow
@@ -48,11 +49,12 @@ reference_generator:
     cycloid.shoulder.goal: 0.0
     cycloid.elbow.start: 0.0
     cycloid.elbow.goal: 1.5707963267948966
-shoulder_controller:
+/**/shoulder_controller:
   ros__parameters:
     joint: shoulder
     controller_type: thesis_adaptive
     control_period: 0.001
+    autostart: true
     p2: 8000.0
     p3: 800.0
     c0: 10.0
@@ -73,11 +75,12 @@ shoulder_controller:
     inertia_estimate.constant: 0.0
     inertia_estimate.cos_coefficient: 0.0
     inertia_estimate.coupled_joint: ''
-elbow_controller:
+/**/elbow_controller:
   ros__parameters:
     joint: elbow
     controller_type: thesis_adaptive
     control_period: 0.001
+    autostart: true
     p2: 8000.0
     p3: 800.0
     c0: 10.0

@@ -23,13 +23,13 @@ from adaptive_joint_ctrl.core.law import (
 )
 from adaptive_joint_ctrl.core.reference import CycloidReference
 from adaptive_joint_ctrl.core.scenario import load_scenario
-from adaptive_joint_ctrl.interface import conversions
-from adaptive_joint_ctrl.interface.conversions import DiagnosticArray, JointState, JointTrajectory
-from adaptive_joint_ctrl.interface.parameters import PLANT_NODE
-from adaptive_joint_ctrl.interface.params_files import controller_params
-from adaptive_joint_ctrl.interface.topics import control_input_qos, reference_qos, telemetry_qos
+from adaptive_joint_ctrl.core.trajectory import Trajectory
+from adaptive_joint_ctrl.interface import conversions, topics
+from adaptive_joint_ctrl.interface.conversions import JointState
+from adaptive_joint_ctrl.interface.params_files import controller_values
+from adaptive_joint_ctrl.interface.topics import PLANT_NODE
 from adaptive_joint_ctrl.nodes.joint_controller import JointControllerNode
-from adaptive_joint_ctrl.nodes.reference_generator import horizon
+from adaptive_joint_ctrl.runtime.endpoints import publisher, subscription
 from adaptive_joint_ctrl.testing import overrides, scenario_nodes, spin_until
 from plant_sim.plant_sim_node import PlantSimNode
 
@@ -38,21 +38,25 @@ JOINT = "shoulder"
 REF = CycloidReference(-1.0, 0.0, 1.0)
 
 
+def cycloid_points(first_k: int, last_k: int):
+    """The reference at the control instants ``first_k .. last_k``, as the generator
+    samples it."""
+    times = [k * PERIOD_NS for k in range(first_k, last_k + 1)]
+    return times, [REF.sample(k * PERIOD_NS / 1e9) for k in range(first_k, last_k + 1)]
+
+
 class ControllerHarness(Node):
-    """Plays the plant for one controller: publishes states and a reference, keeps the
-    efforts and diagnostics it gets back."""
+    """Plays the plant and the reference generator for one controller: publishes states
+    and a reference stream, keeps the efforts and diagnostics it gets back."""
 
     def __init__(self, context) -> None:
         super().__init__("harness", context=context)
-        self.state_pub = self.create_publisher(JointState, f"/{JOINT}/joint_state",
-                                               telemetry_qos())
-        self.ref_pub = self.create_publisher(JointTrajectory, f"/{JOINT}/reference",
-                                             reference_qos())
+        self.state_pub = publisher(self, topics.joint_state(JOINT))
+        self.ref_pub = publisher(self, topics.reference(JOINT), depth=10)
         self.efforts: list[tuple[int, float]] = []
         self.diagnostics: dict[str, dict[str, str]] = {}
-        self.create_subscription(JointState, f"/{JOINT}/effort", self._on_effort,
-                                 control_input_qos())
-        self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 10)
+        subscription(self, topics.effort(JOINT), self._on_effort, topics.CONTROL_INPUT)
+        subscription(self, topics.DIAGNOSTICS, self._on_diag)
 
     def _on_effort(self, msg) -> None:
         self.efforts.append(conversions.parse_effort(msg, JOINT))
@@ -61,9 +65,9 @@ class ControllerHarness(Node):
         for name, (_l, _m, values) in conversions.parse_diagnostics(msg).items():
             self.diagnostics[name] = values
 
-    def publish_reference(self, n_steps: int = 200) -> None:
-        times, samples = horizon(REF, PERIOD_NS / 1e9, n_steps)
-        self.ref_pub.publish(conversions.reference_msg(JOINT, 0, times, samples))
+    def publish_reference(self, n_steps: int = 200, first_k: int = 0) -> None:
+        times, samples = cycloid_points(first_k, n_steps)
+        self.ref_pub.publish(conversions.reference_msg(JOINT, times[0], times, samples))
 
     def state(self, k: int, q: float, qd: float = 0.0, name: str = JOINT) -> None:
         self.state_pub.publish(conversions.joint_state_msg(k * PERIOD_NS, [name], [q], [qd]))
@@ -72,7 +76,7 @@ class ControllerHarness(Node):
 @pytest.fixture
 def controller_setup(context, executor):
     scenario = load_scenario("sim1_p1")
-    values = controller_params(scenario, JOINT)
+    values = controller_values(scenario, JOINT)
     controller = JointControllerNode("shoulder_controller", context=context,
                                      parameter_overrides=overrides(values))
     harness = ControllerHarness(context)
@@ -158,7 +162,7 @@ def test_the_first_answer_waits_for_every_reader(context, executor):
     # With a reader of the controller state expected, an answer sent before that reader
     # matched would be lost to it: the controller holds the sample until it has.
     scenario = load_scenario("sim1_p1")
-    values = {**controller_params(scenario, JOINT), "extra_subscribers": 1}
+    values = {**controller_values(scenario, JOINT), "extra_subscribers": 1}
     controller = JointControllerNode("shoulder_controller", context=context,
                                      parameter_overrides=overrides(values))
     harness = ControllerHarness(context)
@@ -172,11 +176,10 @@ def test_the_first_answer_waits_for_every_reader(context, executor):
     assert harness.efforts == []
     recorder = Node("recorder", context=context)
     recorded = []
-    recorder.create_subscription(JointState, f"/{JOINT}/controller_state",
-                                 lambda m: recorded.append(m.header.stamp.nanosec),
-                                 telemetry_qos())
-    recorder.create_subscription(JointState, f"/{JOINT}/effort", lambda _m: None,
-                                 telemetry_qos())
+    subscription(recorder, topics.CONTROLLER_STATE,
+                 lambda m: recorded.append(m.header.stamp.nanosec),
+                 name=topics.controller_state_name(JOINT))
+    subscription(recorder, topics.effort(JOINT), lambda _m: None)
     executor.add_node(recorder)
     assert spin_until(executor, lambda: harness.efforts and recorded, 20.0)
     assert [k for k, _ in harness.efforts] == [0] and recorded == [0]
@@ -209,7 +212,6 @@ def bad_state(name, positions, velocities, stamp_k=50):
     (bad_state([JOINT], [], []), "bad_arrays"),
     (bad_state([JOINT], [0.0, 1.0], [0.0]), "bad_arrays"),
     (bad_state([JOINT], [0.0], [0.0], stamp_k=1), "stale_stamp"),
-    (bad_state([JOINT], [0.0], [0.0], stamp_k=10_000), "missing_reference"),
 ])
 def test_bad_state_counted_and_never_answered(controller_setup, executor, msg, counter):
     controller, harness, _ = controller_setup
@@ -225,14 +227,16 @@ def test_bad_state_counted_and_never_answered(controller_setup, executor, msg, c
     assert [k for k, _ in harness.efforts[n_efforts:]] == [3 * PERIOD_NS]
 
 
-def test_reference_without_accelerations_is_rejected(controller_setup, executor):
+def test_reference_with_an_acceleration_but_no_velocity_is_rejected(controller_setup,
+                                                                    executor):
     controller, harness, _ = controller_setup
-    msg = conversions.reference_msg(JOINT, 0, [0, PERIOD_NS], [REF.sample(0.0)] * 2)
+    msg = conversions.reference_msg(JOINT, PERIOD_NS, [PERIOD_NS, 2 * PERIOD_NS],
+                                    [REF.sample(0.0)] * 2)
     for point in msg.points:
-        point.accelerations = []
+        point.velocities = []
     harness.ref_pub.publish(msg)
-    assert spin_until(executor, lambda: controller.diagnostics.counters[
-        "missing_acceleration"] == 1, 10.0)
+    assert spin_until(executor, lambda: controller.diagnostics.counters["bad_arrays"] == 1,
+                      10.0)
     drive(executor, harness, [100], [-1.0])  # the good horizon is still in use
 
 
@@ -247,13 +251,13 @@ def test_effort_limit_clamps_and_counts(controller_setup, executor):
 def test_interpolated_reference_between_points():
     times = [0, 10 * PERIOD_NS]
     samples = [REF.sample(0.3), REF.sample(0.31)]
-    horizon_ = conversions.ReferenceHorizon([300 * PERIOD_NS + t for t in times], samples)
-    mid = horizon_.lookup(305 * PERIOD_NS)
+    trajectory = Trajectory.from_samples([300 * PERIOD_NS + t for t in times], samples)
+    mid = trajectory.sample(305 * PERIOD_NS)
     exact = REF.sample(0.305)
-    # Cubic Hermite in position is exact to O(h^4): 1e-9 rad over 10 ms here.
+    # The quintic Hermite is exact to O(h^6): far below 1e-9 rad over 10 ms here.
     assert_allclose(mid.position, exact.position, atol=1e-9)
-    assert horizon_.lookup(299 * PERIOD_NS) is None
-    assert horizon_.lookup(300 * PERIOD_NS) == samples[0]
+    assert trajectory.sample(299 * PERIOD_NS) is None
+    assert trajectory.sample(300 * PERIOD_NS) == samples[0]
 
 
 # --- the plant -----------------------------------------------------------------------
@@ -266,13 +270,11 @@ class PlantHarness(Node):
         self.applied: dict[int, dict[str, float]] = {}
         self.states: dict[int, conversions.ArmStateMsg] = {}
         self.joints = joints
-        self.create_subscription(JointState, "/applied_effort", self._on_applied,
-                                 telemetry_qos())
-        self.create_subscription(JointState, "/joint_states", self._on_states, telemetry_qos())
-        self.create_subscription(JointState, "/disturbance", lambda _msg: None, telemetry_qos())
-        # A second publisher of /shoulder/effort, only where a test wants the conflict.
-        self.rogue = (self.create_publisher(JointState, "/shoulder/effort", telemetry_qos())
-                      if rogue else None)
+        subscription(self, topics.APPLIED_EFFORT, self._on_applied)
+        subscription(self, topics.JOINT_STATES, self._on_states)
+        subscription(self, topics.DISTURBANCE, lambda _msg: None)
+        # A second publisher of shoulder/effort, only where a test wants the conflict.
+        self.rogue = publisher(self, topics.effort("shoulder")) if rogue else None
 
     def _on_applied(self, msg) -> None:
         stamp, values = conversions.parse_joint_efforts(msg, self.joints)
@@ -347,7 +349,7 @@ def test_bad_effort_counted_and_not_applied(context, executor, effort, name, cou
     plant = PlantSimNode("plant_sim", context=context, parameter_overrides=overrides({
         "initial_positions": [0.0, 0.0]}))
     feeder = Node("feeder", context=context)
-    pub = feeder.create_publisher(JointState, "/shoulder/effort", telemetry_qos())
+    pub = publisher(feeder, topics.effort("shoulder"))
     executor.add_node(plant)
     executor.add_node(feeder)
     assert spin_until(executor, lambda: pub.get_subscription_count() > 0, 20.0)
@@ -379,7 +381,8 @@ def test_every_registered_law_type_runs_in_the_node(context, executor, controlle
     """``controller_type`` picks up every law of the registry, with its own parameters."""
     controller = JointControllerNode("shoulder_controller", context=context,
                                      parameter_overrides=overrides({
-                                         "joint": JOINT, "controller_type": controller_type}))
+                                         "joint": JOINT, "controller_type": controller_type,
+                                         "autostart": True}))
     harness = ControllerHarness(context)
     executor.add_node(controller)
     executor.add_node(harness)
@@ -399,7 +402,7 @@ def test_every_registered_law_type_runs_in_the_node(context, executor, controlle
 def test_bad_external_torque_is_counted(context, executor):
     plant = PlantSimNode("plant_sim", context=context)
     feeder = Node("feeder", context=context)
-    pub = feeder.create_publisher(JointState, "/external_torque", 10)
+    pub = feeder.create_publisher(JointState, "/plant_sim/external_torque", 10)
     executor.add_node(plant)
     executor.add_node(feeder)
     assert spin_until(executor, lambda: pub.get_subscription_count() > 0, 20.0)
@@ -420,11 +423,10 @@ class SkippingControllers(Node):
     def __init__(self, context, joints, skipped: str) -> None:
         super().__init__("skipping_controllers", context=context)
         self.skipped = [skipped]
-        self.pubs = {j: self.create_publisher(JointState, f"/{j}/effort", telemetry_qos())
-                     for j in joints}
+        self.pubs = {j: publisher(self, topics.effort(j)) for j in joints}
         for j in joints:
-            self.create_subscription(JointState, f"/{j}/joint_state",
-                                     lambda m, j=j: self._on_state(j, m), control_input_qos())
+            subscription(self, topics.joint_state(j), lambda m, j=j: self._on_state(j, m),
+                         topics.CONTROL_INPUT)
 
     def _on_state(self, joint, msg) -> None:
         if joint in self.skipped:
@@ -453,16 +455,19 @@ def test_plant_republishes_a_state_nobody_answered(context, executor):
     assert harness.applied[PERIOD_NS] == {"shoulder": 1e-3, "elbow": 1e-3}
 
 
-def test_the_reference_is_republished_only_when_its_parameters_change(context):
-    """spin_node declares realtime_priority after start-up; that must not publish the
-    latched horizons again (a recorder subscribed in between recorded both)."""
+def test_the_reference_restarts_only_when_its_parameters_change(context):
+    """spin_node declares realtime_priority after start-up; that must not start the
+    stream again (a recorder subscribed in between recorded both)."""
     from adaptive_joint_ctrl.nodes.reference_generator import ReferenceGeneratorNode
 
-    node = ReferenceGeneratorNode(context=context)
-    assert node.diagnostics.counters["publications"] == 1
+    node = ReferenceGeneratorNode(context=context, parameter_overrides=overrides(
+        {"use_sim_time": True}))
+    published = node.diagnostics.counters["publications"]
+    assert published == 1000 // 20 + 1  # chunks of 20 points up to 1 s ahead of t = 0
     node.declare_parameter("realtime_priority", 0)
     node.set_parameters([Parameter("realtime_priority", value=0)])
-    assert node.diagnostics.counters["publications"] == 1
+    assert node.diagnostics.counters["restarts"] == 0
+    assert node.diagnostics.counters["publications"] == published
     result = node.set_parameters([Parameter("cycloid.period", value=2.0)])[0]
     assert result.successful, result.reason
-    assert node.diagnostics.counters["publications"] == 2
+    assert node.diagnostics.counters["restarts"] == 1

@@ -13,12 +13,11 @@ from std_srvs.srv import Trigger
 
 from adaptive_joint_ctrl.bringup.collector import RunCollector, RunRecord
 from adaptive_joint_ctrl.bringup.run import call_trigger
-from adaptive_joint_ctrl.bringup.supervision import system_commands
+from adaptive_joint_ctrl.bringup.supervision import system_commands, system_nodes
 from adaptive_joint_ctrl.core.scenario import load_scenario
-from adaptive_joint_ctrl.interface import conversions
-from adaptive_joint_ctrl.interface.conversions import JointState
-from adaptive_joint_ctrl.interface.parameters import PLANT_NODE, controller_node_name
-from adaptive_joint_ctrl.interface.topics import telemetry_qos
+from adaptive_joint_ctrl.interface import conversions, topics
+from adaptive_joint_ctrl.interface.topics import PLANT_NODE, controller_node_name
+from adaptive_joint_ctrl.runtime.endpoints import subscription
 from adaptive_joint_ctrl.runtime.node_process import release_context
 from adaptive_joint_ctrl.testing import new_context, spin_until
 
@@ -74,8 +73,8 @@ def test_an_open_record_says_what_it_misses():
         del record.states[k * PERIOD_NS]
     del record.controller["elbow"][PERIOD_NS]
     assert record.missing(PERIOD_NS) == ("2 of 5 steps on /joint_states (first at 0.003 s); "
-                                         "1 of 5 steps on /elbow/controller_state (first at "
-                                         "0.001 s)")
+                                         "1 of 5 steps on /elbow_controller/controller_state "
+                                         "(first at 0.001 s)")
 
 
 def test_the_collector_history_holds_the_whole_run(context):
@@ -86,7 +85,7 @@ def test_the_collector_history_holds_the_whole_run(context):
     assert len(per_step) == 3 + 2 * len(JOINTS)
     assert {s.qos_profile.depth for s in per_step} == {5001}
     short = RunCollector(JOINTS, PERIOD_NS, n_steps=10, context=context)
-    assert {s.qos_profile.depth for s in short.subs[:3]} == {telemetry_qos().depth}
+    assert {s.qos_profile.depth for s in short.subs[:3]} == {topics.TELEMETRY_DEPTH}
 
 
 def test_the_collector_decodes_the_per_step_topics_after_the_run(context):
@@ -98,8 +97,8 @@ def test_the_collector_decodes_the_per_step_topics_after_the_run(context):
     collector = RunCollector(JOINTS, PERIOD_NS, context=context)
     per_step = {s.topic_name: s for s in collector.subs if s.raw}
     assert set(per_step) == {"/joint_states", "/applied_effort", "/disturbance",
-                             *(f"/{j}/{t}" for j in JOINTS
-                               for t in ("effort", "controller_state"))}
+                             *(f"/{j}/effort" for j in JOINTS),
+                             *(f"/{j}_controller/controller_state" for j in JOINTS)}
     state = conversions.joint_state_msg(0, JOINTS, (0.1, 0.2), (0.3, 0.4), (0.5, 0.6))
     per_step["/joint_states"].callback(serialize_message(state))
     per_step["/shoulder/effort"].callback(serialize_message(
@@ -164,7 +163,7 @@ def test_release_context_takes_the_participant_out_of_the_graph(context, executo
     ended = new_context(domain_id)
     ended_executor = rclpy.experimental.EventsExecutor(context=ended)
     target = Node("finished_run_collector", context=ended)
-    target.create_subscription(JointState, "/joint_states", lambda _m: None, telemetry_qos())
+    subscription(target, topics.JOINT_STATES, lambda _m: None)
     ended_executor.add_node(target)
 
     def seen() -> bool:
@@ -209,10 +208,12 @@ def test_the_bring_up_gives_up_on_a_record_that_stopped_growing(tmp_path, monkey
 
 def test_realtime_runs_ask_for_a_record_depth_of_the_whole_run(tmp_path):
     scenario = load_scenario("sim4_all")
-    commands = dict(system_commands(scenario, tmp_path / "params.yaml", "lockstep", 0))
+    commands = dict(system_commands(system_nodes(scenario, "lockstep", 0),
+                                    tmp_path / "params.yaml"))
     # Lockstep keeps the default record depth; realtime asks for the whole run.
     assert not any(part.startswith("record_depth") for part in commands[PLANT_NODE])
-    realtime = dict(system_commands(scenario, tmp_path / "params.yaml", "realtime", 0))
+    realtime = dict(system_commands(system_nodes(scenario, "realtime", 0),
+                                    tmp_path / "params.yaml"))
     for name in (PLANT_NODE, *map(controller_node_name, scenario.joint_names)):
         assert "record_depth:=3001" in realtime[name], name
 

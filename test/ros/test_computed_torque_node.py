@@ -10,8 +10,8 @@ from numpy.testing import assert_allclose
 from adaptive_joint_ctrl.bringup.collector import RunCollector, result_from_record
 from adaptive_joint_ctrl.core.scenario import load_scenario
 from adaptive_joint_ctrl.core.simulation import simulate
-from adaptive_joint_ctrl.interface.parameters import PLANT_NODE, REFERENCE_NODE
-from adaptive_joint_ctrl.interface.params_files import scenario_params
+from adaptive_joint_ctrl.interface.params_files import node_values
+from adaptive_joint_ctrl.interface.topics import PLANT_NODE, REFERENCE_NODE
 from adaptive_joint_ctrl.nodes.computed_torque_controller import ComputedTorqueControllerNode
 from adaptive_joint_ctrl.nodes.reference_generator import ReferenceGeneratorNode
 from adaptive_joint_ctrl.testing import overrides
@@ -24,11 +24,10 @@ SHARED_WITH_PLANT = ("joint_names", "payload_kg", "gravity_scale", "disturbances
 def _nodes(scenario, context, knowledge):
     # The thesis scenario's params files give the plant and reference; the controller
     # takes the plant's schedule so that the exact model knows the payload drop.
-    params = {node: dict(section["ros__parameters"])
-              for node, section in scenario_params(scenario).items()}
+    params = node_values(scenario)
     plant = dict(params[PLANT_NODE], extra_subscribers=1)
     controller = {key: plant[key] for key in SHARED_WITH_PLANT}
-    controller["model_knowledge"] = knowledge
+    controller.update(model_knowledge=knowledge, autostart=True)
     return [
         ReferenceGeneratorNode(REFERENCE_NODE, context=context,
                                parameter_overrides=overrides(params[REFERENCE_NODE])),
@@ -46,8 +45,10 @@ def test_lockstep_parity_with_the_offline_run(knowledge, controller_type, contex
     scenario = load_scenario("sim3_drop", {"timing.duration_s": 1.6})
     offline = simulate(scenario.with_overrides({"controller": {"type": controller_type}}))
     nodes = _nodes(scenario, context, knowledge)
-    collector = RunCollector(scenario.joint_names, scenario.timing.control_period_ns,
-                             context=context)
+    collector = RunCollector(
+        scenario.joint_names, scenario.timing.control_period_ns, context=context,
+        controller_states={j: f"computed_torque_controller/{j}/controller_state"
+                           for j in scenario.joint_names})
     for node in (*nodes, collector):
         executor.add_node(node)
     executor.spin_until_future_complete(collector.done, timeout_sec=120.0)
@@ -72,9 +73,10 @@ def test_record_depth_sizes_the_controller_state_writers(context):
     from adaptive_joint_ctrl.interface.topics import TELEMETRY_DEPTH
 
     node = ComputedTorqueControllerNode(context=context, parameter_overrides=overrides(
-        {"record_depth": 5001}))
+        {"record_depth": 5001, "autostart": True}))
     assert {pub.qos_profile.depth for pub in node._state_pubs.values()} == {5001}
-    default = ComputedTorqueControllerNode("ct_default", context=context)
+    default = ComputedTorqueControllerNode("ct_default", context=context,
+                                           parameter_overrides=overrides({"autostart": True}))
     assert {pub.qos_profile.depth for pub in default._state_pubs.values()} == {
         TELEMETRY_DEPTH}
 

@@ -9,7 +9,7 @@ from numpy.testing import assert_allclose
 from adaptive_joint_ctrl.bringup.collector import RunCollector, result_from_record
 from adaptive_joint_ctrl.core.scenario import load_scenario
 from adaptive_joint_ctrl.core.simulation import simulate
-from adaptive_joint_ctrl.interface.parameters import PLANT_NODE
+from adaptive_joint_ctrl.interface.topics import PLANT_NODE
 from adaptive_joint_ctrl.testing import scenario_nodes
 from plant_sim.model import compiled_step_available
 

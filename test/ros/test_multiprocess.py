@@ -139,11 +139,79 @@ def test_bringup_records_one_joint_states_per_step(domain_id, tmp_path):
         assert counts[topic] == n, (topic, counts)
     # A controller repeats its answer to each republished state (docs/ros_interface.md).
     resends = int(bringup.record.plant_diagnostics["state_resends"])
-    for topic in ("/shoulder/effort", "/elbow/controller_state"):
+    for topic in ("/shoulder/effort", "/elbow_controller/controller_state"):
         assert n <= counts[topic] <= n + resends, (topic, counts, resends)
     # Every node's counters were reported after the end, so they cover the whole run
     # (BringUp._wait_for_final_diagnostics; the nodes start together, and a 0.3 s run
     # can end before a controller's first periodic report).
     for joint in scenario.joint_names:
-        assert bringup.record.node_diagnostics[f"/{joint}_controller"]["steps"] == str(n)
+        assert bringup.record.node_diagnostics[f"{joint}_controller"]["steps"] == str(n)
     assert (tmp_path / "fastdds.xml").is_file()  # the children's writer profile
+
+
+@pytest.mark.skipif(executable("bag_record") is None, reason="bag_record not installed")
+def test_two_arms_side_by_side_in_namespaces(domain_id, tmp_path, context, executor):
+    """Two bring-ups on one domain at once, under /arm1 (recorded) and /arm2: each run's
+    files are the offline runner's, byte for byte; arm1's bag holds only /arm1 topics,
+    reads back as the offline run and replays into a fresh controller in /arm1."""
+    from adaptive_joint_ctrl.bags.bag_io import list_topics, read_messages, read_run
+    from adaptive_joint_ctrl.output.run_files import write_run_outputs
+
+    scenario = load_scenario("sim1_p1", {"timing.duration_s": 0.3})
+    runs = {}
+    for arm, bag in (("arm1", []), ("arm2", ["--no-bag"])):
+        runs[arm] = subprocess.Popen(
+            [str(BIN / "adaptive-joint-run"), "sim1_p1", "--duration", "0.3", "--namespace",
+             arm, "--out", str(tmp_path / arm), "--timeout", "120", *bag],
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    outputs = {}
+    for arm, proc in runs.items():
+        with reaped(proc):
+            outputs[arm], _ = proc.communicate(timeout=240)
+        assert proc.returncode == 0, outputs[arm]
+    offline = write_run_outputs(simulate(scenario), tmp_path / "offline")
+    for arm in runs:
+        for name in ("timeseries", "metrics"):
+            assert (tmp_path / arm / f"{name}.{'csv' if name == 'timeseries' else 'json'}"
+                    ).read_bytes() == offline[name].read_bytes(), (arm, name)
+    bag = tmp_path / "arm1" / "bag"
+    names = [t.name for t in list_topics(bag)]
+    assert "/arm1/joint_states" in names and "/arm1/clock" in names
+    assert all(n.startswith("/arm1/") or n == "/diagnostics" for n in names), names
+    back = read_run(bag)
+    assert_allclose(back.theta, simulate(scenario).theta, rtol=0, atol=0)
+    _replay_into_a_namespaced_controller(bag, scenario, context, executor)
+    assert read_messages(bag, ["/arm1/shoulder/effort"])["/arm1/shoulder/effort"]
+
+
+def _replay_into_a_namespaced_controller(bag, scenario, context, executor):
+    from rclpy.node import Node
+
+    from adaptive_joint_ctrl.bags.bag_io import read_messages, stamp_ns
+    from adaptive_joint_ctrl.interface import topics
+    from adaptive_joint_ctrl.interface.params_files import node_values
+    from adaptive_joint_ctrl.nodes.bag_replay import BagPlayer, load_recording
+    from adaptive_joint_ctrl.nodes.joint_controller import JointControllerNode
+    from adaptive_joint_ctrl.runtime.endpoints import subscription
+    from adaptive_joint_ctrl.testing import node_arguments, overrides, spin_until
+
+    state, reference, effort = ("/arm1/shoulder/joint_state", "/arm1/shoulder/reference",
+                                "/arm1/shoulder/effort")
+    controller = JointControllerNode(
+        "shoulder_controller", context=context, cli_args=node_arguments("/arm1"),
+        parameter_overrides=overrides(node_values(scenario)["shoulder_controller"]))
+    player = BagPlayer(load_recording(bag, [state, reference]), fast=True,
+                       replies={state: effort}, reply_timeout_s=10.0, context=context)
+    listener = Node("arm1_listener", context=context)
+    got = []
+    subscription(listener, topics.effort("shoulder"), got.append, name=effort)
+    for node in (controller, player, listener):
+        executor.add_node(node)
+    executor.spin_until_future_complete(player.done, timeout_sec=120.0)
+    n = scenario.timing.n_steps
+    assert spin_until(executor, lambda: len(got) >= n, 10.0), len(got)
+    assert player.missed_replies == 0
+    recorded = read_messages(bag, [effort])[effort]
+    by_stamp = {stamp_ns(m): m.effort[0] for _, m in recorded}
+    assert [e.effort[0] for e in got] == [
+        by_stamp[e.header.stamp.sec * 10**9 + e.header.stamp.nanosec] for e in got]

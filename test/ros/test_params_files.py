@@ -20,20 +20,23 @@ from adaptive_joint_ctrl.runtime.diagnostics import Counters, RateLimiter
 
 def test_every_scenario_has_an_up_to_date_params_file():
     assert stale_params_files() == [], (
-        "run: .venv/bin/python -m adaptive_joint_ctrl.interface.parameters --write")
+        "run: .venv/bin/python -m adaptive_joint_ctrl.interface.params_files --write")
 
 
 def test_params_file_reproduces_the_scenario_values():
     scenario = load_scenario("ch5_est_p3")
     sections = yaml.safe_load(params_file_text(scenario))
-    shoulder = sections["shoulder_controller"]["ros__parameters"]
+    shoulder = sections["/**/shoulder_controller"]["ros__parameters"]
     assert shoulder["inertia_estimate.coupled_joint"] == "elbow"
     assert shoulder["inertia_estimate.cos_coefficient"] == 5.85248
     assert shoulder["c3"] == 0.1 and isinstance(shoulder["p2"], float)
-    plant = sections["plant_sim"]["ros__parameters"]
+    assert shoulder["autostart"] is True
+    plant = sections["/**/plant_sim"]["ros__parameters"]
     assert plant["initial_positions"] == [-math.pi / 2, 0.0]
-    assert set(sections) == {"plant_sim", "reference_generator", "shoulder_controller",
-                             "elbow_controller"}
+    assert sections["/**/reference_generator"]["ros__parameters"]["use_sim_time"] is True
+    # Keys that match the node in any namespace: /arm1/plant_sim as well as /plant_sim.
+    assert set(sections) == {"/**/plant_sim", "/**/reference_generator",
+                             "/**/shoulder_controller", "/**/elbow_controller"}
     assert len(list(PARAMS_DIR.glob("*.yaml"))) >= len(list_scenarios())
 
 

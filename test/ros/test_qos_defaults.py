@@ -22,7 +22,8 @@ from adaptive_joint_ctrl.testing import scenario_nodes, spin_until
 TOPICS = {"/joint_states": JointState, "/clock": Clock, "/applied_effort": JointState,
           "/disturbance": JointState, "/diagnostics": DiagnosticArray,
           "/shoulder/joint_state": JointState, "/shoulder/effort": JointState,
-          "/shoulder/controller_state": JointState, "/shoulder/reference": JointTrajectory,
+          "/shoulder_controller/controller_state": JointState,
+          "/shoulder/reference": JointTrajectory,
           "/elbow/reference": JointTrajectory}
 
 
@@ -59,7 +60,7 @@ def test_control_loop_writers_keep_a_short_history(context):
     scenario = load_scenario("sim1_p1", {"timing.duration_s": 0.2})
     nodes = scenario_nodes(scenario, context)
     plant, controller = nodes["plant_sim"], nodes["shoulder_controller"]
-    controller._on_reference(_reference(scenario))
+    controller.reference.take(_reference(scenario), from_stream=True)
     assert CONTROL_LOOP_DEPTH < TELEMETRY_DEPTH
     for pub in (*plant._joint_pubs, controller._effort_pub):
         assert pub.qos_profile.depth == CONTROL_LOOP_DEPTH, pub.topic_name

@@ -9,10 +9,9 @@ from rclpy.node import Node
 from adaptive_joint_ctrl.bringup.collector import RunCollector, result_from_record
 from adaptive_joint_ctrl.core.scenario import load_scenario
 from adaptive_joint_ctrl.core.simulation import simulate
-from adaptive_joint_ctrl.interface import conversions
-from adaptive_joint_ctrl.interface.conversions import JointState
-from adaptive_joint_ctrl.interface.parameters import PLANT_NODE
-from adaptive_joint_ctrl.interface.topics import telemetry_qos
+from adaptive_joint_ctrl.interface import conversions, topics
+from adaptive_joint_ctrl.interface.topics import PLANT_NODE
+from adaptive_joint_ctrl.runtime.endpoints import subscription
 from adaptive_joint_ctrl.testing import scenario_nodes, spin_until
 
 
@@ -23,15 +22,15 @@ def test_realtime_zero_order_hold_and_miss_counting(context, executor):
     harness = Node("rt_harness", context=context)
     efforts: dict[int, float] = {}
     applied: dict[int, float] = {}
-    harness.create_subscription(JointState, "/shoulder/effort", lambda m: efforts.__setitem__(
-        *conversions.parse_effort(m, "shoulder")), telemetry_qos())
+    subscription(harness, topics.effort("shoulder"), lambda m: efforts.__setitem__(
+        *conversions.parse_effort(m, "shoulder")))
 
     def on_applied(msg):
         stamp, values = conversions.parse_joint_efforts(msg, scenario.joint_names)
         applied[stamp] = values["shoulder"]
-    harness.create_subscription(JointState, "/applied_effort", on_applied, telemetry_qos())
-    harness.create_subscription(JointState, "/joint_states", lambda _m: None, telemetry_qos())
-    harness.create_subscription(JointState, "/disturbance", lambda _m: None, telemetry_qos())
+    subscription(harness, topics.APPLIED_EFFORT, on_applied)
+    subscription(harness, topics.JOINT_STATES, lambda _m: None)
+    subscription(harness, topics.DISTURBANCE, lambda _m: None)
     for node in (*nodes.values(), harness):
         executor.add_node(node)
     plant = nodes[PLANT_NODE]

@@ -73,8 +73,8 @@ def test_a_controller_process_runs_every_thread_under_fifo(domain_id):
                              "joint:=shoulder", "-p", "realtime_priority:=10"],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     with reaped(proc):
-        lines = [proc.stdout.readline() for _ in range(2)]
-        assert "SCHED_FIFO priority 10" in lines[1], lines
+        lines = [proc.stdout.readline() for _ in range(3)]  # two start-up lines first
+        assert "SCHED_FIFO priority 10" in lines[2], lines
         policies = scheduling.thread_policies(proc.pid)
         proc.send_signal(signal.SIGINT)
         output, _ = proc.communicate(timeout=20)
@@ -124,5 +124,5 @@ def test_a_realtime_bringup_runs_its_loop_under_fifo(domain_id, tmp_path):
     assert "deadline_misses" in record.plant_diagnostics  # counted, whatever the count
     priorities = {node: values.get("realtime_priority")
                   for node, values in record.node_diagnostics.items()}
-    assert priorities["/shoulder_controller"] == priorities["/elbow_controller"] == "50"
-    assert priorities["/reference_generator"] == "0"  # off the loop: default scheduler
+    assert priorities["shoulder_controller"] == priorities["elbow_controller"] == "50"
+    assert priorities["reference_generator"] == "0"  # off the loop: default scheduler

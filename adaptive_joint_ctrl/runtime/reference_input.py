@@ -1,0 +1,124 @@
+"""A controller's reference for one joint: what it holds, where it comes from, and what it
+answers for a state's stamp (docs/ros_interface.md, "References").
+
+Two inputs, both ``trajectory_msgs/JointTrajectory`` with joint_trajectory_controller's
+semantics (``core/trajectory.py``), the newest replacing the older from its first point on:
+
+- ``<joint>/reference``, the reference generator's rolling horizon (transient-local, so a
+  controller started late gets the newest window). A state past the last point of a
+  window waits for the next window as long as the stream has a publisher: holding there
+  would give the arm another reference than the offline run whenever the generator falls
+  behind the plant. Once the stream has no publisher, the trajectory's last point is held.
+- ``~/joint_trajectory`` (a joint controller's; volatile, what ``ros2 topic pub`` sends):
+  a trajectory that ends. After its last point the controller holds it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+from rclpy.node import Node
+
+from adaptive_joint_ctrl.core.reference import ReferenceSample
+from adaptive_joint_ctrl.core.trajectory import Trajectory
+from adaptive_joint_ctrl.interface import conversions, topics
+from adaptive_joint_ctrl.interface.conversions import BadInput
+from adaptive_joint_ctrl.runtime.diagnostics import NodeDiagnostics
+from adaptive_joint_ctrl.runtime.endpoints import subscription
+
+MISSING_REFERENCE = "missing_reference"
+# What ``lookup`` answers besides a sample.
+WAIT = "wait"
+MISSING = "missing"
+
+
+class ReferenceInput:
+    """One joint's reference inputs on ``node``.
+
+    Parameters
+    ----------
+    node : Node
+        The controller; its subscriptions are created here.
+    joint : str
+        The joint.
+    diagnostics : NodeDiagnostics
+        Counts ``references`` (stream windows), ``trajectories`` (sent on
+        ``~/joint_trajectory``) and the rejected ones by kind.
+    now_ns : callable
+        The controller's current time, ns: the stamp of the newest state it received.
+    on_change : callable
+        Called after a new trajectory was taken.
+    command_topic : str or None
+        The private topic of sent trajectories (``~/joint_trajectory``), or None.
+    """
+
+    def __init__(self, node: Node, joint: str, diagnostics: NodeDiagnostics,
+                 now_ns: Callable[[], int], on_change: Callable[[], None],
+                 command_topic: str | None = topics.JOINT_TRAJECTORY.name) -> None:
+        self.joint = joint
+        self.trajectory: Trajectory | None = None
+        self.from_stream = False
+        self._node = node
+        self._diagnostics = diagnostics
+        self._now_ns = now_ns
+        self._on_change = on_change
+        self._stream = subscription(node, topics.reference(joint),
+                                    lambda msg: self.take(msg, True))
+        self._command = None if command_topic is None else subscription(
+            node, topics.JOINT_TRAJECTORY, lambda msg: self.take(msg, False),
+            name=command_topic)
+
+    @property
+    def subscriptions(self) -> tuple[Any, ...]:
+        return tuple(s for s in (self._stream, self._command) if s is not None)
+
+    def stream_alive(self) -> bool:
+        """Whether the reference stream has a publisher."""
+        return self._stream.get_publisher_count() > 0
+
+    def take(self, msg: conversions.JointTrajectory, from_stream: bool) -> None:
+        """A trajectory message from the stream (``from_stream``) or sent by hand."""
+        what = "reference" if from_stream else "joint_trajectory"
+        now = self._now_ns()
+        try:
+            new = conversions.parse_trajectory(msg, self.joint, now)
+        except (BadInput, ValueError) as error:
+            kind = error.kind if isinstance(error, BadInput) else conversions.BAD_ARRAYS
+            self._diagnostics.bad_input(kind, f"{what} rejected: {error}")
+            return
+        old = self.trajectory
+        if old is None:
+            self.trajectory = new
+        elif new.first_ns > old.last_ns >= now:
+            # The stream's next chunk (or a trajectory queued after the current one).
+            old.extend(new)
+            old.prune(now)
+        else:
+            self.trajectory = old.spliced(new, now)
+        self.from_stream = from_stream
+        self._diagnostics.count("references" if from_stream else "trajectories")
+        if not from_stream:
+            self._node.get_logger().info(
+                f"following a trajectory of {len(new)} points for {self.joint}, "
+                f"{new.first_ns / 1e9:.6f} s to {new.last_ns / 1e9:.6f} s (then holding "
+                "its last point)")
+        self._on_change()
+
+    def lookup(self, stamp_ns: int, position: float, velocity: float
+               ) -> ReferenceSample | str:
+        """The reference for a state at ``stamp_ns`` (rad, rad/s), or ``WAIT`` or
+        ``MISSING``.
+
+        Before the trajectory's first point it starts the trajectory from that state, as
+        joint_trajectory_controller starts from the current one.
+        """
+        trajectory = self.trajectory
+        if trajectory is None:
+            return MISSING
+        if stamp_ns < trajectory.first_ns:
+            self.trajectory = trajectory = trajectory.starting_from(stamp_ns, position,
+                                                                    velocity)
+        elif stamp_ns > trajectory.last_ns and self.from_stream and self.stream_alive():
+            return WAIT
+        return trajectory.sample(stamp_ns)

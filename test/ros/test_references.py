@@ -1,0 +1,157 @@
+"""References with joint_trajectory_controller's semantics, through an executor: a
+trajectory sent by hand with the default QoS (positions only, stamp 0 = now, held after
+its end), the generator's stream (latched for a late controller, waited for past its last
+point, held once its publisher is gone), the plant run longer than the reference, and the
+stream's bounded size."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from test_behaviour import JOINT, PERIOD_NS, REF, ControllerHarness, drive
+
+from adaptive_joint_ctrl.bringup.collector import RunCollector, result_from_record
+from adaptive_joint_ctrl.core.law import JointSample
+from adaptive_joint_ctrl.core.scenario import load_scenario
+from adaptive_joint_ctrl.core.simulation import simulate
+from adaptive_joint_ctrl.core.trajectory import PRUNE_AT, Trajectory, TrajectoryPoint
+from adaptive_joint_ctrl.interface import conversions
+from adaptive_joint_ctrl.interface.conversions import JointTrajectory, JointTrajectoryPoint
+from adaptive_joint_ctrl.interface.params_files import controller_values
+from adaptive_joint_ctrl.interface.topics import PLANT_NODE, REFERENCE_NODE
+from adaptive_joint_ctrl.nodes.joint_controller import JointControllerNode
+from adaptive_joint_ctrl.nodes.reference_generator import ReferenceGeneratorNode, chunks_kept
+from adaptive_joint_ctrl.testing import overrides, scenario_nodes, spin_until
+
+
+def shoulder_controller(context, **changes):
+    values = {**controller_values(load_scenario("sim1_p1"), JOINT), **changes}
+    return JointControllerNode("shoulder_controller", context=context,
+                               parameter_overrides=overrides(values))
+
+
+def expected(controller, samples):
+    """The efforts of a fresh copy of the controller's law over ``(q, qd, ref)``."""
+    law = controller._build_law(controller._law_values)
+    return [law.compute(JointSample(q, qd, r.position, r.velocity, r.acceleration),
+                        0.001).effort for q, qd, r in samples]
+
+
+def test_a_positions_only_trajectory_sent_by_hand_is_followed_then_held(context, executor):
+    controller = shoulder_controller(context)
+    harness = ControllerHarness(context)
+    # What `ros2 topic pub` offers: reliable, volatile, keep-last 10.
+    sender = Node("sender", context=context)
+    command = sender.create_publisher(JointTrajectory, "/shoulder_controller/joint_trajectory",
+                                      10)
+    for node in (controller, harness, sender):
+        executor.add_node(node)
+    assert spin_until(executor, lambda: command.get_subscription_count() > 0
+                      and harness.state_pub.get_subscription_count() > 0, 20.0)
+    harness.state(4, -1.0)  # the controller's current time is now 4 ms
+    assert spin_until(executor, lambda: controller._now_ns == 4 * PERIOD_NS, 10.0)
+    msg = JointTrajectory(joint_names=[JOINT])  # header.stamp 0: start now
+    for offset_ms, position in ((10, -0.9), (20, -0.8)):
+        msg.points.append(JointTrajectoryPoint(positions=[position],
+                                               time_from_start=conversions.ns_to_duration(
+                                                   offset_ms * PERIOD_NS)))
+    command.publish(msg)
+    assert spin_until(executor, lambda: harness.count_publishers("/shoulder/effort") > 0, 20.0)
+    steps = list(range(5, 40))
+    positions = [-1.0 + 1e-4 * k for k in steps]
+    drive(executor, harness, steps, positions)
+    # Started from the measured state at 5 ms, linear through 14 and 24 ms, held after.
+    trajectory = Trajectory([TrajectoryPoint(14 * PERIOD_NS, -0.9),
+                             TrajectoryPoint(24 * PERIOD_NS, -0.8)]
+                            ).starting_from(5 * PERIOD_NS, positions[0], 0.0)
+    refs = [trajectory.sample(k * PERIOD_NS) for k in steps]
+    assert refs[-1] == (-0.8, 0.0, 0.0) and refs[3].acceleration == 0.0
+    assert_allclose([e for _, e in harness.efforts],
+                    expected(controller, [(q, 0.0, r) for q, r in zip(positions, refs)]),
+                    rtol=1e-12, atol=1e-12)
+    counters = controller.diagnostics.counters
+    assert counters["trajectories"] == 1
+    # The state at 4 ms came before any reference: its only bad input.
+    assert [k for k in sorted(counters.bad_keys) if counters[k]] == ["missing_reference"]
+
+
+def test_a_late_controller_gets_the_latched_stream(context, executor):
+    generator = ReferenceGeneratorNode(context=context, parameter_overrides=overrides(
+        {"use_sim_time": True}))
+    executor.add_node(generator)
+    for _ in range(5):
+        executor.spin_once(timeout_sec=0.05)
+    controller = shoulder_controller(context)
+    executor.add_node(controller)
+    assert spin_until(executor, lambda: controller.reference.trajectory is not None
+                      and controller.reference.trajectory.last_ns >= 10**9, 20.0)
+    assert controller.reference.from_stream
+    assert controller.reference.trajectory.sample(500 * PERIOD_NS) == generator._sample(
+        JOINT, 500)
+
+
+def test_past_the_stream_a_state_waits_and_is_held_once_the_stream_is_gone(
+        context, executor):
+    controller = shoulder_controller(context)
+    harness = ControllerHarness(context)
+    for node in (controller, harness):
+        executor.add_node(node)
+    harness.publish_reference(19)
+    assert spin_until(executor, lambda: harness.count_publishers("/shoulder/effort") > 0, 20.0)
+    drive(executor, harness, range(20), [-1.0] * 20)
+    harness.state(20, -1.0)
+    assert spin_until(executor, lambda: controller.diagnostics.counters[
+        "reference_waits"] == 1, 10.0)
+    assert len(harness.efforts) == 20  # nothing answered past the stream
+    harness.publish_reference(39, first_k=20)
+    assert spin_until(executor, lambda: len(harness.efforts) == 21, 10.0)
+    drive(executor, harness, range(21, 40), [-1.0] * 19)
+    harness.destroy_publisher(harness.ref_pub)
+    harness.state(40, -1.0)
+    assert spin_until(executor, lambda: len(harness.efforts) == 41, 10.0)
+    assert controller.reference.trajectory.sample(40 * PERIOD_NS) == (
+        REF.sample(0.039).position, 0.0, 0.0)
+    refs = [REF.sample(k * 1e-3) for k in range(40)] + [controller.reference.trajectory.sample(
+        40 * PERIOD_NS)]
+    assert_allclose([e for _, e in harness.efforts],
+                    expected(controller, [(-1.0, 0.0, r) for r in refs]), rtol=1e-12,
+                    atol=1e-12)
+
+
+def test_the_plant_runs_on_twice_as_long_as_the_reference(context, executor):
+    """The reference ends at 1 s and holds its last point; the plant runs 2 s. The run is
+    the offline one of 2 s, with no wait, timeout or safe action on the way."""
+    scenario = load_scenario("sim1_p1", {"timing.duration_s": 2.0})
+    nodes = scenario_nodes(scenario, context, {REFERENCE_NODE: {"duration": 1.0}},
+                           extra_readers=1)
+    collector = RunCollector(scenario.joint_names, scenario.timing.control_period_ns,
+                             context=context)
+    for node in (*nodes.values(), collector):
+        executor.add_node(node)
+    executor.spin_until_future_complete(collector.done, timeout_sec=120.0)
+    assert collector.done.done()
+    online, offline = result_from_record(collector.record, scenario), simulate(scenario)
+    assert_allclose(online.theta, offline.theta, rtol=0, atol=0)
+    assert_allclose(online.effort, offline.effort, rtol=0, atol=0)
+    assert np.abs(online.error[-1]).max() < 1e-5
+    plant = nodes[PLANT_NODE].diagnostics.counters
+    assert plant["effort_timeouts"] == plant["safe_actions"] == plant["state_resends"] == 0
+    for joint in scenario.joint_names:
+        counters = nodes[f"{joint}_controller"].diagnostics.counters
+        assert counters["reference_waits"] == 0 and not counters.any_bad()
+        # Chunks ahead of the clock and the points just behind it, never the whole run.
+        assert len(nodes[f"{joint}_controller"].reference.trajectory) <= PRUNE_AT + 1100
+
+
+@pytest.mark.parametrize("duration", [3.0, 1e5])
+def test_the_stream_is_bounded_however_long_the_run(context, duration):
+    generator = ReferenceGeneratorNode(context=context, parameter_overrides=[
+        Parameter("use_sim_time", value=True), Parameter("duration", value=duration)])
+    # Up to the horizon (1 s) in chunks of 20 points, whatever the duration.
+    assert generator.diagnostics.counters["publications"] == 51
+    depths = {pub.qos_profile.depth for pub in generator._pubs.values()}
+    assert depths == {chunks_kept(generator._values)} == {52}
+    generator.destroy_node()
