@@ -1,7 +1,7 @@
 # Generated from config/scenarios/puma6_all.yaml by
 #   python -m adaptive_joint_ctrl.interface.params_files --write
 # Do not edit: a test checks this file against the scenario.
-plant_sim:
+/**/plant_sim:
   ros__parameters:
     joint_names:
     - waist
@@ -39,8 +39,9 @@ plant_sim:
     disturbances: '[{"type": "random_torque", "t_start_s": 0.9, "t_end_s": 1.6, "amplitude": 10.0, "distribution":
       "uniform", "hold_s": 0.01, "seed": 4}, {"type": "payload_change", "t_s": 1.5, "payload_kg": 0.0},
       {"type": "gravity_scale", "t_s": 2.0, "scale": 0.5}]'
-reference_generator:
+/**/reference_generator:
   ros__parameters:
+    use_sim_time: true
     joints:
     - waist
     - shoulder
@@ -65,11 +66,12 @@ reference_generator:
     cycloid.wrist_bend.goal: 1.5707963267948966
     cycloid.flange_rotation.start: 0.0
     cycloid.flange_rotation.goal: 1.5707963267948966
-waist_controller:
+/**/waist_controller:
   ros__parameters:
     joint: waist
     controller_type: thesis_adaptive
     control_period: 0.001
+    autostart: true
     p2: 8000.0
     p3: 800.0
     c0: 1.91
@@ -90,11 +92,12 @@ waist_controller:
     inertia_estimate.constant: 0.0
     inertia_estimate.cos_coefficient: 0.0
     inertia_estimate.coupled_joint: ''
-shoulder_controller:
+/**/shoulder_controller:
   ros__parameters:
     joint: shoulder
     controller_type: thesis_adaptive
     control_period: 0.001
+    autostart: true
     p2: 8000.0
     p3: 800.0
     c0: 10.2
@@ -115,11 +118,12 @@ shoulder_controller:
     inertia_estimate.constant: 0.0
     inertia_estimate.cos_coefficient: 0.0
     inertia_estimate.coupled_joint: ''
-elbow_controller:
+/**/elbow_controller:
   ros__parameters:
     joint: elbow
     controller_type: thesis_adaptive
     control_period: 0.001
+    autostart: true
     p2: 8000.0
     p3: 800.0
     c0: 2.48
@@ -140,11 +144,12 @@ elbow_controller:
     inertia_estimate.constant: 0.0
     inertia_estimate.cos_coefficient: 0.0
     inertia_estimate.coupled_joint: ''
-wrist_rotation_controller:
+/**/wrist_rotation_controller:
   ros__parameters:
     joint: wrist_rotation
     controller_type: thesis_adaptive
     control_period: 0.001
+    autostart: true
     p2: 8000.0
     p3: 800.0
     c0: 0.144
@@ -165,11 +170,12 @@ wrist_rotation_controller:
     inertia_estimate.constant: 0.0
     inertia_estimate.cos_coefficient: 0.0
     inertia_estimate.coupled_joint: ''
-wrist_bend_controller:
+/**/wrist_bend_controller:
   ros__parameters:
     joint: wrist_bend
     controller_type: thesis_adaptive
     control_period: 0.001
+    autostart: true
     p2: 8000.0
     p3: 800.0
     c0: 0.151
@@ -190,11 +196,12 @@ wrist_bend_controller:
     inertia_estimate.constant: 0.0
     inertia_estimate.cos_coefficient: 0.0
     inertia_estimate.coupled_joint: ''
-flange_rotation_controller:
+/**/flange_rotation_controller:
   ros__parameters:
     joint: flange_rotation
     controller_type: thesis_adaptive
     control_period: 0.001
+    autostart: true
     p2: 8000.0
     p3: 800.0
     c0: 0.145

@@ -1,7 +1,7 @@
 # Generated from config/scenarios/puma6_drop.yaml by
 #   python -m adaptive_joint_ctrl.interface.params_files --write
 # Do not edit: a test checks this file against the scenario.
-plant_sim:
+/**/plant_sim:
   ros__parameters:
     joint_names:
     - waist
@@ -37,8 +37,9 @@ plant_sim:
     - 0.0
     - 0.0
     disturbances: '[{"type": "payload_change", "t_s": 1.5, "payload_kg": 0.0}]'
-reference_generator:
+/**/reference_generator:
   ros__parameters:
+    use_sim_time: true
     joints:
     - waist
     - shoulder
@@ -63,11 +64,12 @@ reference_generator:
     cycloid.wrist_bend.goal: 1.5707963267948966
     cycloid.flange_rotation.start: 0.0
     cycloid.flange_rotation.goal: 1.5707963267948966
-waist_controller:
+/**/waist_controller:
   ros__parameters:
     joint: waist
     controller_type: thesis_adaptive
     control_period: 0.001
+    autostart: true
     p2: 8000.0
     p3: 800.0
     c0: 1.91
@@ -88,11 +90,12 @@ waist_controller:
     inertia_estimate.constant: 0.0
     inertia_estimate.cos_coefficient: 0.0
     inertia_estimate.coupled_joint: ''
-shoulder_controller:
+/**/shoulder_controller:
   ros__parameters:
     joint: shoulder
     controller_type: thesis_adaptive
     control_period: 0.001
+    autostart: true
     p2: 8000.0
     p3: 800.0
     c0: 10.2
@@ -113,11 +116,12 @@ shoulder_controller:
     inertia_estimate.constant: 0.0
     inertia_estimate.cos_coefficient: 0.0
     inertia_estimate.coupled_joint: ''
-elbow_controller:
+/**/elbow_controller:
   ros__parameters:
     joint: elbow
     controller_type: thesis_adaptive
     control_period: 0.001
+    autostart: true
     p2: 8000.0
     p3: 800.0
     c0: 2.48
@@ -138,11 +142,12 @@ elbow_controller:
     inertia_estimate.constant: 0.0
     inertia_estimate.cos_coefficient: 0.0
     inertia_estimate.coupled_joint: ''
-wrist_rotation_controller:
+/**/wrist_rotation_controller:
   ros__parameters:
     joint: wrist_rotation
     controller_type: thesis_adaptive
     control_period: 0.001
+    autostart: true
     p2: 8000.0
     p3: 800.0
     c0: 0.144
@@ -163,11 +168,12 @@ wrist_rotation_controller:
     inertia_estimate.constant: 0.0
     inertia_estimate.cos_coefficient: 0.0
     inertia_estimate.coupled_joint: ''
-wrist_bend_controller:
+/**/wrist_bend_controller:
   ros__parameters:
     joint: wrist_bend
     controller_type: thesis_adaptive
     control_period: 0.001
+    autostart: true
     p2: 8000.0
     p3: 800.0
     c0: 0.151
@@ -188,11 +194,12 @@ wrist_bend_controller:
     inertia_estimate.constant: 0.0
     inertia_estimate.cos_coefficient: 0.0
     inertia_estimate.coupled_joint: ''
-flange_rotation_controller:
+/**/flange_rotation_controller:
   ros__parameters:
     joint: flange_rotation
     controller_type: thesis_adaptive
     control_period: 0.001
+    autostart: true
     p2: 8000.0
     p3: 800.0
     c0: 0.145
