@@ -110,7 +110,7 @@ def test_the_scenario_reference_page_is_up_to_date():
     (["sim1_p1", "--duration", "0"], "--duration: must be a finite number of seconds > 0"),
     (["sim1_p1", "--duration", "nan"], "--duration: must be a finite number of seconds > 0"),
     (["sim1_p1", "--max-miss-rate", "2"], "--max-miss-rate: must be a rate in [0, 1]"),
-    (["sim1_p1", "--duration", "200"], "200001 horizon points, more than the 100000"),
+    (["sim1_p1", "--namespace", "1arm"], "namespace '1arm' is not a valid ROS namespace"),
     (["nosuch"], "no scenario 'nosuch'"),
 ])
 def test_adaptive_joint_run_refuses_bad_arguments_in_one_line(tmp_path, capsys, argv, message):

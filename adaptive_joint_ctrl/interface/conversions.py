@@ -33,7 +33,7 @@ DIAG_OK = DiagnosticStatus.OK
 DIAG_WARN = DiagnosticStatus.WARN
 DIAG_ERROR = DiagnosticStatus.ERROR
 
-# Labels of /<joint>/controller_state (sensor_msgs/JointState used as a labelled vector,
+# Labels of a controller state (sensor_msgs/JointState used as a labelled vector,
 # values in `position`); see docs/architecture.md.
 CONTROLLER_STATE_FIELDS = ("e", "edot", "r", "k_i", "k_p", "k_d", "k_f", "effort",
                            "saturated")
@@ -163,7 +163,7 @@ class EffortBuffer(JointStateBuffer):
 
 
 class ControllerStateBuffer(JointStateBuffer):
-    """The reusable ``/<joint>/controller_state`` message (see ``controller_state_msg``)."""
+    """The reusable controller state message (see ``controller_state_msg``)."""
 
     def __init__(self) -> None:
         super().__init__(CONTROLLER_STATE_FIELDS, ("position",))

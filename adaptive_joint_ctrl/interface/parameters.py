@@ -159,10 +159,12 @@ def controller_params() -> tuple[RosParam, ...]:
 
 
 def controller_law_params(controller_type: str) -> tuple[RosParam, ...]:
-    """The law's parameters, the chapter 5 inertia estimate's, and the coupled joint."""
-    return (*law_params(controller_type),
-            RosParam("inertia_estimate.coupled_joint", "", "coupled joint of the inertia "
-                     "estimate (chapter 5); empty: decentralized", read_only=True))
+    """The law's parameters and the chapter 5 inertia estimate's; the coupled joint is
+    fixed at start-up (the controller subscribes to its state then)."""
+    coupled = RosParam("inertia_estimate.coupled_joint", "", "joint whose previous angle "
+                       "the inertia estimate uses (chapter 5); empty: decentralized",
+                       read_only=True)
+    return tuple(coupled if p.name == coupled.name else p for p in law_params(controller_type))
 
 
 # --- plant_sim ------------------------------------------------------------------------

@@ -91,21 +91,25 @@ STREAM_DEPTH = 1000
 
 @dataclass(frozen=True)
 class Qos:
-    """A reliable keep-last profile: its depth, and whether it is transient-local."""
+    """A reliable keep-last profile: its depth, and whether it is transient-local;
+    ``depth_note`` says where a writer's depth is set otherwise."""
 
     depth: int
     transient_local: bool = False
+    depth_note: str = ""
 
     def describe(self) -> str:
         """For the docs: ``reliable, keep-last 10, volatile``."""
         durability = "transient-local" if self.transient_local else "volatile"
-        return f"reliable, keep-last {self.depth}, {durability}"
+        depth = self.depth_note or f"keep-last {self.depth}"
+        return f"reliable, {depth}, {durability}"
 
 
 CONTROL_LOOP = Qos(CONTROL_LOOP_DEPTH)
 CONTROL_INPUT = Qos(10)
-TELEMETRY = Qos(TELEMETRY_DEPTH)
-STREAM = Qos(STREAM_DEPTH, transient_local=True)
+TELEMETRY = Qos(TELEMETRY_DEPTH, depth_note=f"keep-last {TELEMETRY_DEPTH} (`record_depth`)")
+STREAM = Qos(STREAM_DEPTH, transient_local=True, depth_note=(
+    "keep-last: the generator its horizon's chunks (52), a reader 1000"))
 DEFAULT = Qos(10)
 
 

@@ -12,12 +12,11 @@ from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.node import Node
 
+from adaptive_joint_ctrl.interface import parameters as specs
 from adaptive_joint_ctrl.interface.parameters import RosParam, refusal
-from adaptive_joint_ctrl.nodes import computed_torque_controller, reference_generator
 from adaptive_joint_ctrl.nodes.computed_torque_controller import ComputedTorqueControllerNode
 from adaptive_joint_ctrl.nodes.reference_generator import ReferenceGeneratorNode
-from adaptive_joint_ctrl.testing import spin_until
-from plant_sim import plant_sim_node
+from adaptive_joint_ctrl.testing import overrides, spin_until
 from plant_sim.plant_sim_node import PlantSimNode
 
 
@@ -46,24 +45,26 @@ def set_remotely(executor: Any, client_node: Node, node_name: str, name: str,
 
 
 NODES = {
-    "plant_sim": (PlantSimNode, lambda: plant_sim_node.base_params()
-                  + plant_sim_node.joint_params(2)),
-    "reference_generator": (ReferenceGeneratorNode, reference_generator.base_params),
+    "plant_sim": (PlantSimNode, lambda: specs.plant_params() + specs.plant_joint_params(2)),
+    "reference_generator": (ReferenceGeneratorNode, specs.reference_params),
     "computed_torque_controller": (ComputedTorqueControllerNode, lambda: (
-        computed_torque_controller.base_params() + computed_torque_controller.joint_params(2))),
+        specs.computed_torque_params() + specs.computed_torque_joint_params(2))),
 }
+# The reference generator follows the plant's clock: it refuses to run without it.
+OVERRIDES = {"reference_generator": {"use_sim_time": True}}
 
 
 @pytest.mark.parametrize("node_name", sorted(NODES))
 def test_every_array_parameter_takes_a_ros2_param_set(context, executor, node_name):
     """A writable array is applied; a read-only one is refused as read-only, never as
     'must be a list, got array(...)' (which refused every effort_limits set)."""
-    cls, specs = NODES[node_name]
-    node = cls(node_name, context=context)
+    cls, node_specs = NODES[node_name]
+    node = cls(node_name, context=context,
+               parameter_overrides=overrides(OVERRIDES.get(node_name, {})))
     client = Node("param_client", context=context)
     for each in (node, client):
         executor.add_node(each)
-    arrays = [p for p in specs() if isinstance(p.default, list)]
+    arrays = [p for p in node_specs() if isinstance(p.default, list)]
     assert arrays
     for param in arrays:
         value = ([f"j{i}" for i in range(len(param.default))]
@@ -92,18 +93,20 @@ def test_plant_effort_limits_set_at_run_time_reach_the_stepper(context, executor
     assert not refused.successful and "effort_limits" in refused.reason
 
 
-def test_a_horizon_the_reference_generator_cannot_serve_is_refused_at_once(context,
-                                                                           executor):
-    """duration 100000.0 was in range and built a 1e8-point horizon (MemoryError)."""
-    node = ReferenceGeneratorNode("reference_generator", context=context)
+def test_a_long_reference_costs_no_more_than_a_short_one(context, executor):
+    """duration 100000.0 built a 1e8-point horizon (MemoryError) before the rolling
+    horizon; now it is taken and only the horizon ahead of the clock is built."""
+    node = ReferenceGeneratorNode("reference_generator", context=context,
+                                  parameter_overrides=overrides({"use_sim_time": True}))
     client = Node("param_client", context=context)
     for each in (node, client):
         executor.add_node(each)
+    before = node.diagnostics.counters["publications"]
     result = set_remotely(executor, client, "reference_generator", "duration",
                           double_value(100000.0))
-    assert not result.successful
-    assert "more than the 100000" in result.reason
-    assert node.get_parameter("duration").value == 3.0
+    assert result.successful, result.reason
+    assert node.get_parameter("duration").value == 100000.0
+    assert node.diagnostics.counters["publications"] == 2 * before  # restarted, 1 s ahead
 
 
 def test_refusal_takes_the_array_rclpy_hands_over():

@@ -74,3 +74,28 @@ def test_rate_limiter_and_counters():
     assert not counters.any_bad()
     counters.add("non_finite")
     assert counters.any_bad() and counters.as_dict() == {"steps": 3, "non_finite": 1}
+
+
+def test_the_generated_tables_of_the_docs_are_up_to_date():
+    """docs/ros_interface.md's topic and parameter tables come from interface/topics.py
+    and interface/parameters.py, the specs the nodes declare."""
+    from adaptive_joint_ctrl.interface import doc_tables
+
+    assert not doc_tables.is_stale(), (
+        "run: .venv/bin/python -m adaptive_joint_ctrl.interface.doc_tables --write")
+    text = doc_tables.DOC_PATH.read_text(encoding="utf-8")
+    for params in (doc_tables.specs.plant_params(), doc_tables.specs.controller_params()):
+        for param in params:
+            assert f"| `{param.name}` |" in text, param.name
+
+
+def test_a_stale_docs_table_is_seen(tmp_path):
+    from adaptive_joint_ctrl.interface import doc_tables
+
+    page = tmp_path / "page.md"
+    current = doc_tables.DOC_PATH.read_text(encoding="utf-8")
+    page.write_text(current.replace("| `effort_timeout` |", "| `effort_timeout_s` |"),
+                    encoding="utf-8")
+    assert doc_tables.is_stale(page)
+    page.write_text(current, encoding="utf-8")
+    assert not doc_tables.is_stale(page)

@@ -13,12 +13,8 @@ from adaptive_joint_ctrl.bringup.run import BringUp
 from adaptive_joint_ctrl.bringup.supervision import executable
 from adaptive_joint_ctrl.core.scenario import load_scenario
 from adaptive_joint_ctrl.core.simulation import simulate
-from adaptive_joint_ctrl.interface.parameters import (
-    PLANT_NODE,
-    REFERENCE_NODE,
-    controller_node_name,
-)
-from adaptive_joint_ctrl.interface.params_files import scenario_params
+from adaptive_joint_ctrl.interface.params_files import node_values
+from adaptive_joint_ctrl.interface.topics import PLANT_NODE, REFERENCE_NODE, controller_node_name
 from adaptive_joint_ctrl.nodes.computed_torque_controller import ComputedTorqueControllerNode
 from adaptive_joint_ctrl.nodes.reference_generator import ReferenceGeneratorNode
 from adaptive_joint_ctrl.output.run_files import write_metrics_json, write_timeseries_csv
@@ -65,18 +61,19 @@ def test_computed_torque_node_inverts_the_six_joint_arm(context, executor):
     the offline exact computed torque, to the last bit."""
     scenario = short_puma6_all(0.15)
     offline = simulate(scenario.with_overrides({"controller": {"type": "computed_torque"}}))
-    params = {node: dict(section["ros__parameters"])
-              for node, section in scenario_params(scenario).items()}
+    params = node_values(scenario)
     plant = dict(params[PLANT_NODE], extra_subscribers=1)
     shared = ("model", "payload_offset", "friction", "joint_names", "payload_kg",
               "gravity_scale", "disturbances", "control_period")
     nodes = [ReferenceGeneratorNode(REFERENCE_NODE, context=context,
                                     parameter_overrides=overrides(params[REFERENCE_NODE])),
              ComputedTorqueControllerNode(context=context, parameter_overrides=overrides(
-                 {key: plant[key] for key in shared})),
+                 {**{key: plant[key] for key in shared}, "autostart": True})),
              PlantSimNode(PLANT_NODE, context=context, parameter_overrides=overrides(plant))]
-    collector = RunCollector(scenario.joint_names, scenario.timing.control_period_ns,
-                             context=context)
+    collector = RunCollector(
+        scenario.joint_names, scenario.timing.control_period_ns, context=context,
+        controller_states={j: f"computed_torque_controller/{j}/controller_state"
+                           for j in scenario.joint_names})
     for node in (*nodes, collector):
         executor.add_node(node)
     executor.spin_until_future_complete(collector.done, timeout_sec=120.0)
