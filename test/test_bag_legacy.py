@@ -40,7 +40,7 @@ def test_an_old_bag_reads_and_analyzes_as_the_offline_run(tmp_path: Path):
     assert_allclose(back.theta, offline.theta, rtol=0, atol=0)
     assert_allclose(back.effort, offline.effort, rtol=0, atol=0)
     assert_allclose(back.k_i, offline.k_i, rtol=0, atol=0)
-    paths = analyze(BAG, tmp_path / "analysis")
+    paths, _ = analyze(BAG, tmp_path / "analysis")
     expected = write_run_outputs(offline, tmp_path / "offline")
     for name in ("timeseries", "metrics"):
         assert paths[name].read_bytes() == expected[name].read_bytes(), name

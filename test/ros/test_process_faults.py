@@ -60,14 +60,18 @@ def wait_group_empty(pgid: int, timeout_s: float) -> list[int]:
     return left
 
 
+# The reference generator runs on the plant's clock (use_sim_time); its start-up line.
+GENERATOR = [executable("reference_generator"), "--ros-args", "-p", "use_sim_time:=true"]
+STARTED = "streaming"
+
+
 def test_a_node_survives_repeated_sigint_in_its_tear_down(domain_id):
     """ros2 launch forwards a second SIGINT: the tear-down must not die of it (it did,
     with KeyboardInterrupt in Service.destroy and exit -2)."""
-    process = subprocess.Popen([executable("reference_generator")], stderr=subprocess.PIPE,
-                               stdout=subprocess.DEVNULL)
+    process = subprocess.Popen(GENERATOR, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL)
     try:
-        seen = wait_for_line(process, "reference points", 30.0)
-        assert "reference points" in seen, seen
+        seen = wait_for_line(process, STARTED, 30.0)
+        assert STARTED in seen, seen
         deadline = time.monotonic() + 10.0
         while process.poll() is None and time.monotonic() < deadline:
             process.send_signal(signal.SIGINT)
@@ -84,10 +88,9 @@ def test_a_node_survives_repeated_sigint_in_its_tear_down(domain_id):
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
 def test_a_node_stops_cleanly_on_sigterm_and_sighup(domain_id, sig):
-    process = subprocess.Popen([executable("reference_generator")], stderr=subprocess.PIPE,
-                               stdout=subprocess.DEVNULL)
+    process = subprocess.Popen(GENERATOR, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL)
     try:
-        assert "reference points" in wait_for_line(process, "reference points", 30.0)
+        assert STARTED in wait_for_line(process, STARTED, 30.0)
         process.send_signal(sig)
         process.wait(timeout=10.0)
     finally:
