@@ -1,0 +1,82 @@
+"""What the rolling reference horizon costs, per chunk and per point, outside ROS traffic.
+
+The generator's side: sampling the cycloid at a chunk's control instants and building the
+``JointTrajectory`` (``reference_generator._publish_chunk`` without the publish). The
+controller's side: deserializing the chunk as rclpy does for a subscription, parsing it
+(``conversions.parse_trajectory``), and extending the held trajectory with it and pruning
+what was passed (``ReferenceInput.take``'s stream path). Prints the best of ``--repeats``
+runs of ``--chunks`` chunks; run ``--chunk-points`` 20 (the default chunk) and, for the
+scale, 1000 (the whole-run message of a 1 s reference before the rolling horizon)::
+
+    .venv/bin/python benchmarks/reference_stream.py --chunk-points 20
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from rclpy.serialization import deserialize_message, serialize_message
+
+from adaptive_joint_ctrl.core.reference import CycloidReference
+from adaptive_joint_ctrl.interface import conversions
+from adaptive_joint_ctrl.interface.conversions import JointTrajectory
+
+PERIOD_NS = 1_000_000
+
+
+def chunk_message(source: CycloidReference, first_k: int, points: int) -> JointTrajectory:
+    steps = range(first_k, first_k + points)
+    times = [k * PERIOD_NS for k in steps]
+    return conversions.reference_msg("shoulder", times[0], times,
+                                     [source.sample(k * 1e-3) for k in steps])
+
+
+def best_us(run, repeats: int) -> float:
+    best = float("inf")
+    for _ in range(repeats):
+        started = time.perf_counter()
+        run()
+        best = min(best, time.perf_counter() - started)
+    return best * 1e6
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--chunk-points", type=int, default=20)
+    parser.add_argument("--chunks", type=int, default=100)
+    parser.add_argument("--repeats", type=int, default=5)
+    args = parser.parse_args()
+    source = CycloidReference(-1.0, 0.0, 1.0)
+    n, size = args.chunks, args.chunk_points
+    data = [serialize_message(chunk_message(source, i * size, size)) for i in range(n)]
+
+    def generate() -> None:
+        for i in range(n):
+            chunk_message(source, i * size, size)
+
+    def take() -> None:
+        held = None
+        for i, raw in enumerate(data):
+            new = conversions.parse_trajectory(deserialize_message(raw, JointTrajectory),
+                                               "shoulder")
+            if held is None:
+                held = new
+            else:
+                held.extend(new)
+                held.prune(i * size * PERIOD_NS)
+
+    def deserialize_only() -> None:
+        for raw in data:
+            deserialize_message(raw, JointTrajectory)
+
+    for label, run in (("generator: sample and build", generate),
+                       ("controller: deserialize", deserialize_only),
+                       ("controller: deserialize, parse, extend, prune", take)):
+        total = best_us(run, args.repeats)
+        print(f"{label}: {total / n:.0f} us per chunk of {size} points, "
+              f"{total / (n * size):.1f} us per point")
+
+
+if __name__ == "__main__":
+    main()
