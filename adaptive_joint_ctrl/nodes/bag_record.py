@@ -22,7 +22,6 @@ reliable for the recorder never to lose a message while it lags; see docs/bags.m
 from __future__ import annotations
 
 import argparse
-import importlib
 import re
 import signal
 import sys
@@ -55,6 +54,7 @@ from adaptive_joint_ctrl.bags.bag_io import (
 )
 from adaptive_joint_ctrl.interface.topics import RECORDER_NODE
 from adaptive_joint_ctrl.output.exit_status import ExitStatus
+from adaptive_joint_ctrl.runtime.endpoints import message_class
 from adaptive_joint_ctrl.runtime.node_process import STOP_SIGNALS, StopSignals, init_node_process
 
 # Topics every node has and no run needs; recorded only when named explicitly.
@@ -75,12 +75,6 @@ DRAIN_LIMIT_S = 5.0
 
 class RecorderFailure(RuntimeError):
     """The bag can no longer be written (disk full, file size limit, I/O error)."""
-
-
-def message_class(msgtype: str) -> type:
-    """The Python message class of ``pkg/msg/Type``."""
-    package, kind, name = msgtype.split("/")
-    return getattr(importlib.import_module(f"{package}.{kind}"), name)
 
 
 def _duration_ns(duration: Any) -> int:

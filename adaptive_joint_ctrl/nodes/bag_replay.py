@@ -8,8 +8,10 @@ Usage::
 - Topics: all of the bag's, or ``--topics``; ``--remap`` renames on the way out.
 - Timing: the recorded spacing of the receive timestamps (``--rate 1``, the default),
   scaled (``--rate 2`` is twice as fast), or as fast as possible (``--fast``).
-- ``--clock``: publish ``/clock`` (rosgraph_msgs/Clock) from the bag's timestamps, each
-  before the messages of its instant; the bag's own ``/clock`` is then not replayed.
+- ``--clock``: publish the sim time (rosgraph_msgs/Clock) from the bag's timestamps, each
+  before the messages of its instant, where a plant would: on ``clock`` in the player's
+  namespace (``/clock``, or ``/arm1/clock`` with ``--ros-args -r __ns:=/arm1``); the bag's
+  own clock is then not replayed.
 - ``--await-reply STEP:REPLY``: after each message on STEP (e.g.
   ``/shoulder/joint_state``), hold until one more message arrived on REPLY (e.g.
   ``/shoulder/effort``) before going on. This is the controller regression replay: a
@@ -42,9 +44,11 @@ from rclpy.task import Future
 from rosbags.interfaces import QosDurability, QosReliability
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from adaptive_joint_ctrl.bags.bag_io import CLOCK_TYPE, BagError, open_bag
-from adaptive_joint_ctrl.nodes.bag_record import message_class
+from adaptive_joint_ctrl.bags.bag_io import BagError, open_bag
+from adaptive_joint_ctrl.interface import topics
+from adaptive_joint_ctrl.interface.topics import CLOCK_TYPE
 from adaptive_joint_ctrl.output.exit_status import ExitStatus, signal_status
+from adaptive_joint_ctrl.runtime.endpoints import message_class
 from adaptive_joint_ctrl.runtime.node_process import StopSignals, init_node_process
 
 TICK_S = 0.001
@@ -207,7 +211,7 @@ class BagPlayer(Node):
                                   == CLOCK_TYPE)]
         self._topic_publishers = {name: self._make_publisher(topic) for name, topic in
                             recording.topics.items()}
-        self._clock_pub = (self.create_publisher(ClockMsg, "/clock", QoSProfile(
+        self._clock_pub = (self.create_publisher(ClockMsg, topics.CLOCK.name, QoSProfile(
             depth=10, reliability=ReliabilityPolicy.RELIABLE)) if publish_clock else None)
         self._last_clock_ns: int | None = None
         unknown = sorted(set(replies or {}) - set(recording.topics))
