@@ -28,6 +28,7 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
+from adaptive_joint_ctrl.bags.bag_io import SCENARIO_KEY
 from adaptive_joint_ctrl.core.scenario import load_scenario
 from adaptive_joint_ctrl.interface import topics
 from adaptive_joint_ctrl.interface.system import NodeLaunch, arm_nodes
@@ -56,7 +57,8 @@ def _recorder(scenario, namespace: str, timing_mode: str, output: str) -> Node:
     run_topics = list(topics.run_topics(scenario.joint_names, namespace))
     return Node(package=topics.PACKAGE, executable="bag_record", name=topics.RECORDER_NODE,
                 namespace=namespace, remappings=[topics.CLOCK_REMAP], output="screen",
-                arguments=["--output", output, "--topics", *run_topics],
+                arguments=["--output", output, "--custom-data",
+                           f"{SCENARIO_KEY}={scenario.name}", "--topics", *run_topics],
                 parameters=[{"use_sim_time": timing_mode == "lockstep"}])
 
 

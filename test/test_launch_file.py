@@ -62,7 +62,8 @@ def test_a_recorded_arm(monkeypatch, tmp_path):
                            bag_output=str(tmp_path / "bag"))
     recorder = nodes[-1]
     assert recorder["executable"] == "bag_record"
-    assert recorder["arguments"][:2] == ["--output", str(tmp_path / "bag")]
+    assert recorder["arguments"][:4] == ["--output", str(tmp_path / "bag"), "--custom-data",
+                                         "adaptive_joint_ctrl.scenario=sim1_p1"]
     assert "/shoulder_controller/controller_state" in recorder["arguments"]
     assert nodes[-2]["parameters"][1]["extra_subscribers"] == 1  # the plant waits for it
 

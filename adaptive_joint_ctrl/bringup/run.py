@@ -99,12 +99,14 @@ def call_service(executor, client, request, attempts: int = 5,
     return None
 
 
-def activate_managed_node(executor, node, name: str, timeout_s: float = 30.0) -> None:
+def activate_managed_node(executor, node, name: str, timeout_s: float = 30.0,
+                          check: Callable[[], None] = lambda: None) -> None:
     """Take the lifecycle node ``name`` (relative to ``node``'s namespace) to ``active``,
     as ros2_control's spawner does: configure if unconfigured, then activate.
 
     Every step reads the state first, so a transition whose answer was lost (a server can
-    answer before it matched the client's reader) is never requested twice.
+    answer before it matched the client's reader) is never requested twice. ``check`` is
+    called between the steps (the bring-up's: a child died, a stop signal came).
 
     Raises
     ------
@@ -118,10 +120,12 @@ def activate_managed_node(executor, node, name: str, timeout_s: float = 30.0) ->
         while not (get.service_is_ready() and change.service_is_ready()):
             if time.monotonic() > deadline:
                 raise RuntimeError(f"{name}'s lifecycle services did not appear")
+            check()
             executor.spin_once(timeout_sec=CHILD_CHECK_S)
         next_transition = {State.PRIMARY_STATE_UNCONFIGURED: Transition.TRANSITION_CONFIGURE,
                            State.PRIMARY_STATE_INACTIVE: Transition.TRANSITION_ACTIVATE}
         for _ in range(6):
+            check()
             answer = call_service(executor, get, GetState.Request())
             if answer is None:
                 raise RuntimeError(f"{name} did not answer get_state")
@@ -267,8 +271,8 @@ class BringUp:
                               nodes: list[NodeLaunch]) -> None:
         for node in nodes:
             if node.managed:
-                self._check_children(f"{node.name}'s activation")
-                activate_managed_node(executor, collector, node.name)
+                activate_managed_node(executor, collector, node.name, check=lambda n=node:
+                                      self._check_children(f"{n.name}'s activation"))
 
     def _wait_for_final_diagnostics(self, executor, collector: RunCollector,
                                     names: list[str]) -> None:
