@@ -87,7 +87,11 @@ def result_from_record(record: RunRecord, scenario: Scenario) -> SimulationResul
     """Rebuild the time series from the messages: one row per step the plant applied.
 
     The effort, r and gains of a step that the plant bridged with its safe action (no
-    controller answer) are NaN; the applied effort is what the plant applied.
+    controller answer) are NaN; the applied effort is what the plant applied. A step
+    whose ``/<joint>/effort`` the collector lost takes its effort from the ``effort``
+    entry of ``/<joint>/controller_state`` (the same value), as ``bag_io.read_run`` does:
+    ``RunRecord.complete`` waits for every controller state, not for every effort, which
+    a lossy link can still be resending when the plant reports the end.
     """
     names = record.joint_names
     stamps = sorted(record.applied)
@@ -104,10 +108,11 @@ def result_from_record(record: RunRecord, scenario: Scenario) -> SimulationResul
                 columns["thetadot_r"][row, j] = ref.velocity
             columns["theta"][row, j] = state.positions[j]
             columns["thetadot"][row, j] = state.velocities[j]
-            columns["effort"][row, j] = record.efforts[joint].get(stamp, np.nan)
+            values = record.controller[joint].get(stamp, {})
+            columns["effort"][row, j] = record.efforts[joint].get(
+                stamp, values.get("effort", np.nan))
             columns["applied_effort"][row, j] = record.applied[stamp][joint]
             columns["external_torque"][row, j] = record.disturbance[stamp][joint]
-            values = record.controller[joint].get(stamp, {})
             for name in GAIN_FIELDS:
                 columns[name][row, j] = values.get(name, np.nan)
     period_s = scenario.timing.control_period_s

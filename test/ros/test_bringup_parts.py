@@ -11,7 +11,7 @@ import rclpy.experimental
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
-from adaptive_joint_ctrl.bringup.collector import RunCollector, RunRecord
+from adaptive_joint_ctrl.bringup.collector import RunCollector, RunRecord, result_from_record
 from adaptive_joint_ctrl.bringup.run import call_trigger
 from adaptive_joint_ctrl.bringup.supervision import system_commands, system_nodes
 from adaptive_joint_ctrl.core.scenario import load_scenario
@@ -75,6 +75,18 @@ def test_an_open_record_says_what_it_misses():
     assert record.missing(PERIOD_NS) == ("2 of 5 steps on /joint_states (first at 0.003 s); "
                                          "1 of 5 steps on /elbow_controller/controller_state "
                                          "(first at 0.001 s)")
+
+
+def test_an_effort_the_collector_lost_comes_from_the_controller_state():
+    # A lossy link can still be resending an effort when every controller state is in.
+    record = finished_record(5, 0)
+    for joint in JOINTS:
+        for k in range(5):
+            record.efforts[joint][k * PERIOD_NS] = float(k)
+            record.controller[joint][k * PERIOD_NS] = {"effort": float(k)}
+    del record.efforts["elbow"][2 * PERIOD_NS]
+    result = result_from_record(record, load_scenario("sim1_p1"))
+    assert result.effort[:, 1].tolist() == [0.0, 1.0, 2.0, 3.0, 4.0]
 
 
 def test_the_collector_history_holds_the_whole_run(context):
