@@ -112,6 +112,11 @@ def test_the_scenario_reference_page_is_up_to_date():
     (["sim1_p1", "--max-miss-rate", "2"], "--max-miss-rate: must be a rate in [0, 1]"),
     (["sim1_p1", "--namespace", "1arm"], "namespace '1arm' is not a valid ROS namespace"),
     (["nosuch"], "no scenario 'nosuch'"),
+    (["sim1_p1", "--node-prefix", "shouldr_controller=ssh h1"],
+     "--node-prefix: no node 'shouldr_controller' in this run (its nodes: reference_generator"),
+    (["sim1_p1", "--node-prefix", "shoulder_controller="], "NODE=COMMAND, got"),
+    (["sim1_p1", "--node-prefix", "plant_sim=ssh a", "--node-prefix", "plant_sim=ssh b"],
+     "--node-prefix given twice for plant_sim"),
 ])
 def test_adaptive_joint_run_refuses_bad_arguments_in_one_line(tmp_path, capsys, argv, message):
     from adaptive_joint_ctrl.bringup import cli

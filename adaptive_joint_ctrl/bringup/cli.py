@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import shlex
 import sys
 import time
 from collections.abc import Sequence
@@ -53,6 +54,18 @@ def rate(text: str) -> float:
         raise argparse.ArgumentTypeError(str(error).replace("the rate ", "")) from None
 
 
+def node_prefix(text: str) -> tuple[str, list[str]]:
+    """``NODE=COMMAND`` (COMMAND split as a shell would), for argparse."""
+    name, sep, command = text.partition("=")
+    try:
+        words = shlex.split(command)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(f"{text!r}: {error}") from None
+    if not sep or not name or not words:
+        raise argparse.ArgumentTypeError(f"NODE=COMMAND, got {text!r}")
+    return name, words
+
+
 class OneLineParser(argparse.ArgumentParser):
     """An argument parser whose refusals are one line (no usage block)."""
 
@@ -82,6 +95,11 @@ def build_parser() -> argparse.ArgumentParser:
                         help="realtime: fail the run (exit status 7) when more than this "
                         "fraction of its steps missed their deadline (default: misses "
                         "are reported only)")
+    parser.add_argument("--node-prefix", type=node_prefix, action="append", default=[],
+                        metavar="NODE=COMMAND",
+                        help="run NODE's process under COMMAND, e.g. shoulder_controller="
+                        "'ip netns exec host1' or 'ssh host1' (docs/deployment.md); "
+                        "repeat per node")
     return parser
 
 
@@ -97,10 +115,17 @@ def output_dir_refusal(out: Path) -> str:
     return ""
 
 
+def repeated_prefix_refusal(prefixes: Sequence[tuple[str, list[str]]]) -> str:
+    names = [name for name, _ in prefixes]
+    twice = sorted({name for name in names if names.count(name) > 1})
+    return f"--node-prefix given twice for {', '.join(twice)}" if twice else ""
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    refused = domain_id_refusal() or output_dir_refusal(args.out)
+    refused = (domain_id_refusal() or output_dir_refusal(args.out)
+               or repeated_prefix_refusal(args.node_prefix))
     if refused:
         parser.error(refused)
     overrides = {} if args.duration is None else {"timing.duration_s": args.duration}
@@ -112,7 +137,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         stop.install()
         bringup = BringUp(scenario, args.out, args.timing_mode, not args.no_bag,
                           args.storage, args.timeout, realtime_priority=args.realtime_priority,
-                          stop_signal=lambda: stop.signum, namespace=args.namespace)
+                          stop_signal=lambda: stop.signum, namespace=args.namespace,
+                          node_prefixes=dict(args.node_prefix))
     except (ValueError, FileNotFoundError) as refused_input:
         parser.error(str(refused_input).strip("'\""))
     started = time.monotonic()

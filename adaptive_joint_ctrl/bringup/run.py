@@ -11,7 +11,7 @@ and rebuilds a ``SimulationResult`` from the messages. See docs/ros_interface.md
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import rclpy
@@ -72,6 +72,24 @@ class Interrupted(Exception):
 
 
 # --- processes ---------------------------------------------------------------------
+
+
+def run_node_names(scenario: Scenario) -> list[str]:
+    """The names of the nodes the bring-up starts for ``scenario``, the recorder's too."""
+    return [topics.REFERENCE_NODE, *map(topics.controller_node_name, scenario.joint_names),
+            topics.PLANT_NODE, RECORDER_NODE]
+
+
+def node_prefixes_refusal(prefixes: Mapping[str, Sequence[str]], names: Sequence[str]
+                          ) -> str:
+    """Why ``prefixes`` (node name to command prefix) cannot be used for a run of the
+    nodes ``names``, or an empty string."""
+    for name, prefix in prefixes.items():
+        if name not in names:
+            return f"--node-prefix: no node {name!r} in this run (its nodes: {', '.join(names)})"
+        if not prefix:
+            return f"--node-prefix: the prefix of {name} is empty"
+    return ""
 
 
 def call_trigger(executor, client, attempts: int = 5, attempt_timeout_s: float = 2.0
@@ -164,13 +182,18 @@ class BringUp:
     controllers' ``SCHED_FIFO`` priority. ``stop_signal()`` returns the number of a stop
     signal that came, else None: every wait polls it and then raises ``Interrupted``
     (a signal handler that raised instead would raise inside the executor's callbacks).
+    ``node_prefixes`` maps a node's name to the command that each of its process's
+    command lines is run under, as launch_ros's ``prefix``: ``ip netns exec NS`` (another
+    network namespace), ``ssh HOST`` (docs/deployment.md); a node without one runs on
+    this host.
     """
 
     def __init__(self, scenario: Scenario, out_dir: Path, timing_mode: str = "lockstep",
                  record_bag: bool = True, storage: str = "mcap", timeout_s: float = 300.0,
                  log=print, realtime_priority: int = 0,
                  stop_signal: Callable[[], int | None] = lambda: None,
-                 namespace: str = "") -> None:
+                 namespace: str = "",
+                 node_prefixes: Mapping[str, Sequence[str]] | None = None) -> None:
         self.scenario = scenario
         self.stop_signal = stop_signal
         self.namespace = topics.normalize_namespace(namespace)
@@ -185,6 +208,11 @@ class BringUp:
         if not 0 <= realtime_priority <= scheduling.MAX_PRIORITY:
             raise ValueError(f"--realtime-priority must be 0 to {scheduling.MAX_PRIORITY}")
         self.realtime_priority = realtime_priority
+        self.node_prefixes = {name: list(prefix) for name, prefix in
+                              (node_prefixes or {}).items()}
+        refused = node_prefixes_refusal(self.node_prefixes, run_node_names(scenario))
+        if refused:
+            raise ValueError(refused)
         self.children: list[Child] = []
         self._child_env: dict[str, str] | None = None
         self.exit_codes: dict[str, int | None] = {}
@@ -236,13 +264,12 @@ class BringUp:
         commands = system_commands(nodes, params_file, self.namespace)
         # All at once: each new participant was seen ~3 s after the one before, one
         # announcement period of Fast DDS, so starting them one by one cost ~3 s a node.
-        for name, command in commands:
-            self.children.append(start_child(name, command, self.out_dir / "logs",
+        # The recorder with them: it subscribes to each topic once that has a publisher.
+        recorder = [(RECORDER_NODE, self._recorder_command(bag_exe))] if bag_exe else []
+        for name, command in [*commands, *recorder]:
+            prefix = self.node_prefixes.get(name, [])
+            self.children.append(start_child(name, [*prefix, *command], self.out_dir / "logs",
                                              self._child_env))
-        if bag_exe:
-            # With the nodes too: it subscribes to each topic once that has a publisher.
-            self.children.append(start_child(RECORDER_NODE, self._recorder_command(bag_exe),
-                                             self.out_dir / "logs", self._child_env))
 
         ns = self.namespace or "/"
 
