@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 OUT ?= out
 DEMO_SCENARIO ?= sim4_all
 
-.PHONY: venv demo test reproduce benchmark clean
+.PHONY: venv demo test reproduce benchmark clean nftables
 
 venv: $(STAMP)
 
@@ -25,8 +25,15 @@ demo: $(STAMP)
 	rm -rf $(OUT)/demo/bag
 	$(VENV)/bin/adaptive-joint-run $(DEMO_SCENARIO) --out $(OUT)/demo
 
-test: $(STAMP)
+test: $(STAMP) nftables
 	$(PY) -m pytest
+
+# The multi-host tests' random loss needs nftables' nft (docs/deployment.md). As root on
+# Debian or Ubuntu without it, this installs it; elsewhere those tests skip and say why.
+nftables:
+	@if [ "$$(id -u)" = 0 ] && ! command -v nft >/dev/null && command -v apt-get >/dev/null; \
+	then apt-get install -y -q nftables || { apt-get update -q && apt-get install -y -q nftables; } \
+	     || echo "nftables not installed: the loss tests will skip"; fi
 
 reproduce: $(STAMP)
 	$(VENV)/bin/adaptive-joint-sim --all --out $(OUT)/reproduction
