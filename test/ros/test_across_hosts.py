@@ -1,0 +1,117 @@
+"""The loop across network hosts: the plant, the reference generator, the collector and
+the bag recorder on one host, each controller on its own, over UDP through a bridge
+(network namespaces: ``tools/netns_hosts.py``; the run: ``tools/across_hosts.py``).
+
+Discovery is DDS's default, multicast to 239.255.0.1 on the bridge
+(``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET``). The only transport is UDPv4
+(``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``): the namespaces share ``/dev/shm``, so each run
+checks that no controller host's process mapped a Fast DDS shared-memory segment, and
+that each controller's link carried the run's samples (its kernel's counters).
+
+Needs root or CAP_NET_ADMIN (skipped otherwise, with the reason), and nftables for the
+loss (``make test`` installs it when run as root).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from adaptive_joint_ctrl.bringup.supervision import executable
+from adaptive_joint_ctrl.core.scenario import load_scenario
+from adaptive_joint_ctrl.core.simulation import simulate
+from adaptive_joint_ctrl.output.run_files import write_run_outputs
+from adaptive_joint_ctrl.tools.across_hosts import (
+    HostsRun,
+    host_names,
+    once_stepping,
+    run_across_hosts,
+)
+from adaptive_joint_ctrl.tools.netns_hosts import (
+    HostNetwork,
+    nft_missing_reason,
+    unavailable_reason,
+)
+
+pytestmark = pytest.mark.skipif(executable("plant_sim") is None,
+                                reason="executables not installed (pip install -e .)")
+
+SCENARIO = "sim1_p1"
+DURATION_S = 0.3
+JOINTS = ("shoulder", "elbow")
+LOSS_PERCENT = 2.0
+DELAY_S = 0.002
+
+
+@pytest.fixture(scope="module")
+def hosts_reason() -> str:
+    return unavailable_reason()
+
+
+def hosts(reason: str, delays_s=None) -> HostNetwork:
+    if reason:
+        pytest.skip(reason)
+    return HostNetwork(host_names(JOINTS), delays_s)
+
+
+def offline_files(tmp_path: Path) -> dict[str, bytes]:
+    scenario = load_scenario(SCENARIO, {"timing.duration_s": DURATION_S})
+    written = write_run_outputs(simulate(scenario), tmp_path / "offline")
+    return {name: written[name].read_bytes() for name in ("timeseries", "metrics")}
+
+
+def assert_offline_run(run: HostsRun, out: Path, tmp_path: Path) -> None:
+    assert run.returncode == 0, run.output[-3000:]
+    for name, offline in offline_files(tmp_path).items():
+        suffix = "csv" if name == "timeseries" else "json"
+        assert (out / f"{name}.{suffix}").read_bytes() == offline, name
+
+
+def assert_over_the_links(run: HostsRun, n_steps: int) -> None:
+    assert not run.shared_memory, run.shared_memory
+    for joint in JOINTS:
+        # At least each step's state in, and its effort and controller state out.
+        traffic = run.traffic[joint]
+        assert traffic.rx_packets >= n_steps and traffic.tx_packets >= 2 * n_steps, (
+            joint, traffic)
+
+
+def test_lockstep_across_hosts_is_the_offline_run_byte_for_byte(hosts_reason, domain_id,
+                                                                 tmp_path):
+    from rosbags.rosbag2 import Reader
+
+    out = tmp_path / "run"
+    with hosts(hosts_reason) as network:
+        run = run_across_hosts(network, SCENARIO, out, JOINTS,
+                               ["--duration", str(DURATION_S), "--timeout", "90"])
+    assert_offline_run(run, out, tmp_path)
+    n_steps = load_scenario(SCENARIO, {"timing.duration_s": DURATION_S}).timing.n_steps
+    assert_over_the_links(run, n_steps)
+    # The recorder, on the plant's host, has every step.
+    with Reader(out / "bag") as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    assert counts["/joint_states"] == counts["/applied_effort"] == n_steps, counts
+
+
+def test_loss_and_delay_on_the_controllers_links_change_nothing(hosts_reason, domain_id,
+                                                                tmp_path):
+    # 2 % of the packets dropped each way on both controllers' links, and 2 ms added each
+    # way on the shoulder's: reliable QoS resends what was lost, and lockstep waits.
+    # The loss starts with the plant's first step: lost discovery samples are resent
+    # on Fast DDS's own schedule, and a controller's writer once matched its readers only
+    # after the plant's effort_timeout (1 s), which then applied its safe action at
+    # step 0 (docs/deployment.md).
+    if nft_missing_reason():
+        pytest.skip(nft_missing_reason())
+    out = tmp_path / "run"
+    with hosts(hosts_reason, {"shoulder": DELAY_S}) as network:
+        lossy = once_stepping(out, lambda: [network.set_loss(j, LOSS_PERCENT) for j in JOINTS])
+        run = run_across_hosts(network, SCENARIO, out, JOINTS,
+                               ["--duration", str(DURATION_S), "--no-bag", "--timeout", "90"],
+                               during=lossy)
+        dropped = {joint: network.dropped(joint) for joint in JOINTS} if lossy() else {}
+    assert_offline_run(run, out, tmp_path)
+    n_steps = load_scenario(SCENARIO, {"timing.duration_s": DURATION_S}).timing.n_steps
+    assert_over_the_links(run, n_steps)
+    assert dropped and all(count > 0 for count in dropped.values()), dropped
