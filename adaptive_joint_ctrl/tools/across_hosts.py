@@ -9,7 +9,10 @@ DDS between the hosts (``DDS_ACROSS_HOSTS``):
 
 - discovery is Fast DDS's default, multicast to 239.255.0.1 on the bridge
   (``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET``; ``LOCALHOST``, which the tests otherwise use,
-  would keep each host to itself);
+  would keep each host to itself), or, where the bridge drops multicast, the hosts'
+  addresses in ``ROS_STATIC_PEERS`` (pass it in ``environment``). ``LOCALHOST`` with
+  static peers connects the hosts as well, but rmw_fastrtps then sets up its own
+  transports, shared memory among them, whatever ``FASTDDS_BUILTIN_TRANSPORTS`` says;
 - the only transport is UDPv4 (``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``). The namespaces share
   ``/dev/shm``, and Fast DDS's default transports include shared memory, which it uses
   between participants it takes to be on one host. The Fast DDS of the Jazzy wheels did

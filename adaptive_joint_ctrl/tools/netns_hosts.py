@@ -12,7 +12,7 @@ goes down, as when a cable is pulled).
 
 Processes go onto a host with ``Host.prefix`` (``ip netns exec NETNS``). Multicast is
 routed onto each host's link, so DDS's default discovery (multicast to 239.255.0.1) works
-across the bridge.
+across the bridge, unless the bridge drops it (``block_multicast``).
 
 ``HostNetwork`` removes every namespace it made when its ``with`` block ends, however it
 ends (an exception, ``KeyboardInterrupt``; a second SIGINT is held off while it cleans
@@ -44,8 +44,10 @@ NETNS_DIR = Path("/run/netns")
 SWITCH = "switch"
 BRIDGE = "br0"
 HOST_LINK = "eth0"
-# The nftables tables of the hosts' random loss (one per host, in the switch).
+# The nftables tables of the hosts' random loss (one per host) and of the multicast
+# block, in the switch.
 LOSS_TABLE = "ajc_loss"
+MULTICAST_TABLE = "ajc_no_multicast"
 # Linux's capability number of CAP_NET_ADMIN (linux/capability.h).
 CAP_NET_ADMIN = 12
 # Bound of every ip/nft call and of the relay's start, s.
@@ -406,8 +408,26 @@ table bridge {table} {{
 
     def dropped(self, name: str) -> int:
         """Packets ``set_loss`` dropped on ``name``'s link so far (both directions)."""
+        return self._dropped_by(self._loss_table(name))
+
+    def block_multicast(self) -> None:
+        """Drop every IPv4 multicast packet at the bridge, as networks that do not carry
+        multicast do: DDS's default discovery then finds no one (its static peers
+        still do)."""
+        _run(["ip", "netns", "exec", self.switch, "nft", "-f", "-"], stdin=f"""
+table bridge {MULTICAST_TABLE} {{
+  chain forward {{ type filter hook forward priority 0; policy accept;
+    ip daddr {MULTICAST_ROUTE} counter drop; }}
+}}
+""")
+
+    def multicast_dropped(self) -> int:
+        """Multicast packets ``block_multicast`` dropped so far."""
+        return self._dropped_by(MULTICAST_TABLE)
+
+    def _dropped_by(self, table: str) -> int:
         listing = json.loads(_run(["ip", "netns", "exec", self.switch, "nft", "-j", "list",
-                                   "table", "bridge", self._loss_table(name)]))
+                                   "table", "bridge", table]))
         return sum(expr["counter"]["packets"]
                    for item in listing["nftables"] if "rule" in item
                    for expr in item["rule"]["expr"] if "counter" in expr)

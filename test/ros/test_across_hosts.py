@@ -3,7 +3,9 @@ the bag recorder on one host, each controller on its own, over UDP through a bri
 (network namespaces: ``tools/netns_hosts.py``; the run: ``tools/across_hosts.py``).
 
 Discovery is DDS's default, multicast to 239.255.0.1 on the bridge
-(``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET``). The only transport is UDPv4
+(``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET``), in the first test; in the second the bridge
+drops multicast and every process is given the hosts' addresses as static peers
+(``ROS_STATIC_PEERS``), as on a network without multicast. The only transport is UDPv4
 (``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``): the namespaces share ``/dev/shm``, so each run
 checks that no controller host's process mapped a Fast DDS shared-memory segment, and
 that each controller's link carried the run's samples (its kernel's counters).
@@ -14,6 +16,7 @@ loss (``make test`` installs it when run as root).
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -101,17 +104,67 @@ def test_loss_and_delay_on_the_controllers_links_change_nothing(hosts_reason, do
     # The loss starts with the plant's first step: lost discovery samples are resent
     # on Fast DDS's own schedule, and a controller's writer once matched its readers only
     # after the plant's effort_timeout (1 s), which then applied its safe action at
-    # step 0 (docs/deployment.md).
+    # step 0 (docs/deployment.md). No multicast: discovery by static peers.
     if nft_missing_reason():
         pytest.skip(nft_missing_reason())
     out = tmp_path / "run"
     with hosts(hosts_reason, {"shoulder": DELAY_S}) as network:
+        network.block_multicast()
+        peers = ";".join(host.address for host in network.hosts.values())
         lossy = once_stepping(out, lambda: [network.set_loss(j, LOSS_PERCENT) for j in JOINTS])
         run = run_across_hosts(network, SCENARIO, out, JOINTS,
                                ["--duration", str(DURATION_S), "--no-bag", "--timeout", "90"],
-                               during=lossy)
+                               during=lossy,
+                               environment=dict(os.environ, ROS_STATIC_PEERS=peers))
         dropped = {joint: network.dropped(joint) for joint in JOINTS} if lossy() else {}
+        multicast_dropped = network.multicast_dropped()
     assert_offline_run(run, out, tmp_path)
     n_steps = load_scenario(SCENARIO, {"timing.duration_s": DURATION_S}).timing.n_steps
     assert_over_the_links(run, n_steps)
     assert dropped and all(count > 0 for count in dropped.values()), dropped
+    assert multicast_dropped > 0  # discovery tried multicast, and found no one by it
+
+
+PARTITION_S = 2.0
+PARTITION_DURATION_S = 1.0
+
+
+def test_a_partitioned_controller_host_gets_the_safe_action_and_the_loop_resumes(
+        hosts_reason, domain_id, tmp_path):
+    # The elbow's host is cut off for 2 s once the plant steps (its link down at the
+    # switch), then comes back. The lockstep plant applies its safe action to each step
+    # the elbow leaves unanswered past effort_timeout (1 s) and says so; the run then
+    # fails with exit status 6 (docs/reliability.md: a lockstep run never needs one).
+    from adaptive_joint_ctrl.bags.bag_io import read_messages, stamp_ns
+
+    out = tmp_path / "run"
+    scenario = load_scenario(SCENARIO, {"timing.duration_s": PARTITION_DURATION_S})
+    n_steps, period_ns = scenario.timing.n_steps, scenario.timing.control_period_ns
+    with hosts(hosts_reason) as network:
+        stepping = once_stepping(out, lambda: None)
+        cut_at: list[float] = []
+        restored_at: list[float] = []
+
+        def partition(elapsed_s: float) -> None:
+            if not cut_at and stepping(elapsed_s):
+                network.cut("elbow")
+                cut_at.append(elapsed_s)
+            elif cut_at and not restored_at and elapsed_s - cut_at[0] >= PARTITION_S:
+                network.restore("elbow")
+                restored_at.append(elapsed_s)
+
+        run = run_across_hosts(network, SCENARIO, out, JOINTS,
+                               ["--duration", str(PARTITION_DURATION_S), "--timeout", "90"],
+                               during=partition)
+    assert restored_at, "the run ended before the link came back"
+    assert run.returncode == 6, run.output[-3000:]
+    assert "the plant applied its safe action" in run.stderr + run.stdout
+    plant_log = (out / "logs" / "plant_sim.log").read_text()
+    assert "no effort from ['elbow'] within effort_timeout" in plant_log, plant_log[-2000:]
+    # The loop resumed: the plant took every step, and the bag on its host holds each
+    # step's state, applied effort and disturbance once.
+    topics = ("/joint_states", "/applied_effort", "/disturbance")
+    bag = read_messages(out / "bag", topics)
+    for topic in topics:
+        stamps = [stamp_ns(msg) for _, msg in bag[topic]]
+        assert stamps == [k * period_ns for k in range(n_steps)], topic
