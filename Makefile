@@ -43,6 +43,7 @@ benchmark: $(STAMP)
 	$(PY) benchmarks/node_overhead.py
 	$(PY) benchmarks/platform_floor.py
 	$(PY) benchmarks/ros_lockstep_benchmark.py
+	$(PY) benchmarks/across_hosts.py
 
 clean:
 	rm -rf $(VENV) build install log $(OUT) *.egg-info

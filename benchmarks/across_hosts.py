@@ -17,8 +17,9 @@ exits 0 where it has neither.
 - Realtime: ``sim1_p1`` and ``sim1_p3`` at 1 kHz, the plant and the controllers under
   ``SCHED_FIFO`` 50 (the relay at its own 60, ``netns_hosts.RELAY_PRIORITY``), with 0 to
   2 ms added each way on both controllers' links: the plant's deadline-miss rate and
-  latency, whether the run diverged, and the largest tracking error. The round trip
-  through the relay is measured beside it (a UDP echo between two hosts).
+  latency, whether the run diverged, and the largest tracking error, each beside the same
+  run on one host. The round trip through the relay is measured beside it (a UDP echo
+  between two hosts).
 """
 
 from __future__ import annotations
@@ -75,9 +76,11 @@ def plant_line(out: Path) -> str:
     return ends[-1] if ends else ""
 
 
-def one_host_run(out: Path, arguments: list[str]) -> subprocess.CompletedProcess:
+def one_host_run(out: Path, arguments: list[str], scenario: str = "sim1_p1"
+                 ) -> subprocess.CompletedProcess:
+    """``adaptive-joint-run`` in this machine's namespace, Fast DDS's default transports."""
     env = dict(os.environ, ROS_DOMAIN_ID=DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    return subprocess.run([executable("adaptive-joint-run"), "sim1_p1", "--out", str(out),
+    return subprocess.run([executable("adaptive-joint-run"), scenario, "--out", str(out),
                            *arguments], env=env, capture_output=True, text=True, timeout=600)
 
 
@@ -180,21 +183,26 @@ def scenario_file(name: str, law: str, work: Path) -> Path:
     return path
 
 
-def realtime_run(path: Path, duration_s: float, delay_s: float, work: Path) -> str:
+def realtime_run(path: Path, duration_s: float, delay_s: float | None, work: Path) -> str:
+    """One realtime run of the scenario file ``path`` across hosts with ``delay_s`` each
+    way on both controllers' links, or on one host for ``None``; its figures in words."""
     out = work / f"rt_{path.stem}_{delay_s}_{time.monotonic_ns()}"
-    delays = {j: delay_s for j in JOINTS} if delay_s else {}
-    with HostNetwork(host_names(JOINTS), delays) as network:
-        run = run_across_hosts(network, str(path), out, JOINTS,
-                               ["--duration", str(duration_s), "--no-bag", "--timing-mode",
-                                "realtime", "--realtime-priority", str(PRIORITY),
-                                "--timeout", "300"],
-                               timeout_s=400,
-                               environment=dict(os.environ, ROS_DOMAIN_ID=DOMAIN_ID))
-    verdict = VERDICT_MISSES.search(run.output)
+    arguments = ["--duration", str(duration_s), "--no-bag", "--timing-mode", "realtime",
+                 "--realtime-priority", str(PRIORITY), "--timeout", "300"]
+    if delay_s is None:
+        done = one_host_run(out, arguments, str(path))
+        output, code = done.stdout + done.stderr, done.returncode
+    else:
+        delays = {j: delay_s for j in JOINTS} if delay_s else {}
+        with HostNetwork(host_names(JOINTS), delays) as network:
+            run = run_across_hosts(network, str(path), out, JOINTS, arguments, timeout_s=400,
+                                   environment=dict(os.environ, ROS_DOMAIN_ID=DOMAIN_ID))
+        output, code = run.output, run.returncode
+    verdict = VERDICT_MISSES.search(output)
     if verdict is None:
-        return f"failed (exit status {run.returncode}): {run.output[-300:]!r}"
+        return f"failed (exit status {code}): {output[-300:]!r}"
     latency = MISSES.search(plant_line(out))
-    diverged = DIVERGED.search(run.output)
+    diverged = DIVERGED.search(output)
     metrics_path = out / "metrics.json"
     metrics = json.loads(metrics_path.read_text()) if metrics_path.is_file() else {}
     worst = max((j["max_abs_error_rad"] for j in metrics.get("joints", {}).values()),
@@ -216,8 +224,9 @@ def realtime_part(work: Path) -> None:
     for name, duration in REALTIME_RUNS:
         for law in LAWS:
             path = scenario_file(name, law, work)
-            for delay in REALTIME_DELAYS_S:
-                print(f"  {name} {duration} s, {law}, +{delay * 1e3:.2f} ms: "
+            for delay in (None, *REALTIME_DELAYS_S):
+                where = "one host" if delay is None else f"hosts +{delay * 1e3:.2f} ms"
+                print(f"  {name} {duration} s, {law}, {where}: "
                       f"{realtime_run(path, duration, delay, work)}", flush=True)
 
 
