@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from adaptive_joint_ctrl.bringup.supervision import executable
-from adaptive_joint_ctrl.interface.parameters import controller_node_name
+from adaptive_joint_ctrl.interface.topics import controller_node_name
 from adaptive_joint_ctrl.tools.netns_hosts import HostNetwork, LinkCounters
 
 PLANT_HOST = "plant"

@@ -126,7 +126,7 @@ def test_loss_and_delay_on_the_controllers_links_change_nothing(hosts_reason, do
 
 
 PARTITION_S = 2.0
-PARTITION_DURATION_S = 1.0
+PARTITION_DURATION_S = 0.5
 
 
 def test_a_partitioned_controller_host_gets_the_safe_action_and_the_loop_resumes(
