@@ -2,10 +2,10 @@
 the bag recorder on one host, each controller on its own, over UDP through a bridge
 (network namespaces: ``tools/netns_hosts.py``; the run: ``tools/across_hosts.py``).
 
-Discovery is DDS's default, multicast to 239.255.0.1 on the bridge
-(``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET``), in the first test; in the second the bridge
-drops multicast and every process is given the hosts' addresses as static peers
-(``ROS_STATIC_PEERS``), as on a network without multicast. The only transport is UDPv4
+Discovery: in the byte-for-byte test the bridge drops multicast and every process is
+given the hosts' addresses as static peers (``ROS_STATIC_PEERS``), as on a network
+without multicast; in the partition test it is DDS's default, multicast to 239.255.0.1
+on the bridge (``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET``). The only transport is UDPv4
 (``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``): the namespaces share ``/dev/shm``, so each run
 checks that no controller host's process mapped a Fast DDS shared-memory segment, and
 that each controller's link carried the run's samples (its kernel's counters).
@@ -82,29 +82,15 @@ def assert_over_the_links(run: HostsRun, n_steps: int) -> None:
 
 def test_lockstep_across_hosts_is_the_offline_run_byte_for_byte(hosts_reason, domain_id,
                                                                  tmp_path):
-    from rosbags.rosbag2 import Reader
+    # From the plant's first step on, 2 % of the packets are dropped each way on both
+    # controllers' links, and the shoulder's adds 2 ms each way: reliable QoS resends what
+    # was lost, and lockstep waits. The loss starts with the stepping: lost discovery
+    # samples are resent on Fast DDS's own schedule, and once a controller's writer
+    # matched its readers only after the plant's effort_timeout (1 s), which then applied
+    # its safe action at step 0 (docs/deployment.md). No multicast: discovery by the
+    # hosts' addresses as static peers.
+    from adaptive_joint_ctrl.bags.bag_io import read_messages
 
-    out = tmp_path / "run"
-    with hosts(hosts_reason) as network:
-        run = run_across_hosts(network, SCENARIO, out, JOINTS,
-                               ["--duration", str(DURATION_S), "--timeout", "90"])
-    assert_offline_run(run, out, tmp_path)
-    n_steps = load_scenario(SCENARIO, {"timing.duration_s": DURATION_S}).timing.n_steps
-    assert_over_the_links(run, n_steps)
-    # The recorder, on the plant's host, has every step.
-    with Reader(out / "bag") as reader:
-        counts = {c.topic: c.msgcount for c in reader.connections}
-    assert counts["/joint_states"] == counts["/applied_effort"] == n_steps, counts
-
-
-def test_loss_and_delay_on_the_controllers_links_change_nothing(hosts_reason, domain_id,
-                                                                tmp_path):
-    # 2 % of the packets dropped each way on both controllers' links, and 2 ms added each
-    # way on the shoulder's: reliable QoS resends what was lost, and lockstep waits.
-    # The loss starts with the plant's first step: lost discovery samples are resent
-    # on Fast DDS's own schedule, and a controller's writer once matched its readers only
-    # after the plant's effort_timeout (1 s), which then applied its safe action at
-    # step 0 (docs/deployment.md). No multicast: discovery by static peers.
     if nft_missing_reason():
         pytest.skip(nft_missing_reason())
     out = tmp_path / "run"
@@ -113,7 +99,7 @@ def test_loss_and_delay_on_the_controllers_links_change_nothing(hosts_reason, do
         peers = ";".join(host.address for host in network.hosts.values())
         lossy = once_stepping(out, lambda: [network.set_loss(j, LOSS_PERCENT) for j in JOINTS])
         run = run_across_hosts(network, SCENARIO, out, JOINTS,
-                               ["--duration", str(DURATION_S), "--no-bag", "--timeout", "90"],
+                               ["--duration", str(DURATION_S), "--timeout", "90"],
                                during=lossy,
                                environment=dict(os.environ, ROS_STATIC_PEERS=peers))
         dropped = {joint: network.dropped(joint) for joint in JOINTS} if lossy() else {}
@@ -123,6 +109,8 @@ def test_loss_and_delay_on_the_controllers_links_change_nothing(hosts_reason, do
     assert_over_the_links(run, n_steps)
     assert dropped and all(count > 0 for count in dropped.values()), dropped
     assert multicast_dropped > 0  # discovery tried multicast, and found no one by it
+    # The recorder on the plant's host has every step (the plant's end waits for it).
+    assert len(read_messages(out / "bag", ["/joint_states"])["/joint_states"]) == n_steps
 
 
 PARTITION_S = 2.0
@@ -140,7 +128,7 @@ def test_a_partitioned_controller_host_gets_the_safe_action_and_the_loop_resumes
     out = tmp_path / "run"
     scenario = load_scenario(SCENARIO, {"timing.duration_s": PARTITION_DURATION_S})
     n_steps, period_ns = scenario.timing.n_steps, scenario.timing.control_period_ns
-    with hosts(hosts_reason) as network:
+    with hosts(hosts_reason) as network:  # multicast discovery
         stepping = once_stepping(out, lambda: None)
         cut_at: list[float] = []
         restored_at: list[float] = []
@@ -157,6 +145,7 @@ def test_a_partitioned_controller_host_gets_the_safe_action_and_the_loop_resumes
                                ["--duration", str(PARTITION_DURATION_S), "--timeout", "90"],
                                during=partition)
     assert restored_at, "the run ended before the link came back"
+    assert not run.shared_memory, run.shared_memory
     assert run.returncode == 6, run.output[-3000:]
     assert "the plant applied its safe action" in run.stderr + run.stdout
     plant_log = (out / "logs" / "plant_sim.log").read_text()
