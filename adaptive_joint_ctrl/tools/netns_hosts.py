@@ -53,11 +53,12 @@ CAP_NET_ADMIN = 12
 # Bound of every ip/nft call and of the relay's start, s.
 COMMAND_TIMEOUT_S = 10.0
 RELAY_MODULE = "adaptive_joint_ctrl.tools.delay_relay"
+RELAY_READY = "delay_relay: ready"
 # The relay's SCHED_FIFO priority: above a realtime loop's (50 in the bring-up's examples)
 # because it stands for a wire, which no process of the hosts delays. At the default
 # policy, on a loaded 2-core machine, each of its wake-ups came late: with 1 ms each way
-# a lockstep step took ~10 ms instead of ~3. Where SCHED_FIFO is refused it runs at the
-# default policy and says so.
+# a lockstep step took ~10 ms instead of ~4. Where SCHED_FIFO is refused it runs at the
+# default policy (its ready line says so: ``HostNetwork.relay_note``).
 RELAY_PRIORITY = 60
 # Where multicast goes: onto the host's link (DDS discovery: 239.255.0.1).
 MULTICAST_ROUTE = "224.0.0.0/4"
@@ -256,6 +257,7 @@ class HostNetwork:
         self.hosts: dict[str, Host] = {}
         self._made: list[str] = []
         self._relay: subprocess.Popen | None = None
+        self.relay_note = ""
 
     # --- making and removing ----------------------------------------------------------
 
@@ -334,9 +336,10 @@ class HostNetwork:
                                        stderr=subprocess.STDOUT, text=True)
         ready, _, _ = select.select([self._relay.stdout], [], [], COMMAND_TIMEOUT_S)
         line = self._relay.stdout.readline() if ready else ""
-        if not line.startswith("delay_relay: ready"):
+        if not line.startswith(RELAY_READY):
             rest = "" if self._relay.poll() is None else self._relay.stdout.read()
             raise RuntimeError(f"the delay relay did not start: {line}{rest}".strip())
+        self.relay_note = line[len(RELAY_READY):].strip()
 
     def close(self) -> None:
         """Stop the relay and every process left in the network, and remove each
