@@ -154,11 +154,11 @@ def test_saturation_aware_adaptation_recovers_where_the_original_winds_up() -> N
 
 
 def test_robust_to_a_micro_torque_that_destabilises_the_original() -> None:
-    """sim1_p1 at 1 ms is stable for the thesis law only in the small: 1e-6 N m on the
-    elbow for 0.2 s < t < 0.3 s (1e-8 does not) triggers the growing-gain runaway of
-    the k0 |r| r term; the improved variant does not notice it."""
+    """ch5_est_p1 (figure 5.1) at 1 ms is stable for the thesis law only in the small:
+    1e-6 N m on the elbow for 0.2 s < t < 0.3 s (1e-8 does not) triggers the
+    growing-gain runaway; the improved variant does not notice it."""
     def run(torque: float, spec: ControllerSpec | None):
-        scenario = load_scenario("sim1_p1", {"disturbances": [
+        scenario = load_scenario("ch5_est_p1", {"disturbances": [
             {"type": "constant_torque", "torques": {"elbow": torque}, "t_start_s": 0.2,
              "t_end_s": 0.3}]})
         return simulate(scenario, None if spec is None else build_controller(spec, scenario))
@@ -169,3 +169,18 @@ def test_robust_to_a_micro_torque_that_destabilises_the_original() -> None:
     improved = run(1e-6, IMPROVED)
     assert improved.diverged_at_s is None
     assert np.abs(improved.error).max() < 0.015
+
+
+def test_the_variant_keeps_its_own_integration_rule() -> None:
+    """The thesis law defaults to euler_forward; the improved variant to euler_backward
+    (core/improved.py says why), from its parameters, its specs and its constructor; a
+    scenario can still choose."""
+    assert AdaptiveLawConfig().integration == "euler_forward"
+    assert ImprovedAdaptiveJointLaw().config.integration == "euler_backward"
+    assert build_joint_law("improved_adaptive", {}).config.integration == "euler_backward"
+    chosen = build_joint_law("improved_adaptive", {"integration": "euler_forward"})
+    assert chosen.config.integration == "euler_forward"
+    defaults = {p.name: p.default for p in law_types()["improved_adaptive"].parameters}
+    assert defaults["integration"] == "euler_backward"
+    thesis = {p.name: p.default for p in law_types()["thesis_adaptive"].parameters}
+    assert thesis["integration"] == "euler_forward"

@@ -75,7 +75,8 @@ def test_first_step_by_hand_euler_backward(law_class):
     r = 8000 e + 800 edot = 2.4; K_i = 10 (1e-3 * 2.4) + 0.02 * 2.4 * 2.4 = 0.1392;
     K_p = 10 * 1e-3 * 2.4 * 1e-4 = 2.4e-6; K_d = 10 * 1e-3 * 2.4 * 2e-3 = 4.8e-5;
     K_f = 1e-3 * 2.4 * 3 + 0.02 * 2.4 * 3 = 0.1512."""
-    out = law_class().update(1e-4, 2e-3, 3.0, DT)
+    out = law_class(AdaptiveLawConfig(integration="euler_backward")).update(1e-4, 2e-3, 3.0,
+                                                                          DT)
     assert_allclose([out.r, out.k_i, out.k_p, out.k_d, out.k_f],
                     [2.4, 0.1392, 2.4e-6, 4.8e-5, 0.1512], rtol=1e-12)
     expected_effort = 0.1392 + 2.4e-6 * 1e-4 + 4.8e-5 * 2e-3 + 0.1512 * 3.0
@@ -147,18 +148,20 @@ def test_gains_stay_zero_at_zero_error(rule, law_class):
 def test_each_term_alone_sign_and_magnitude(term, config, expected, law_class):
     zero = dict(c0=0.0, c1=0.0, c2=0.0, c3=0.0, k0=0.0, f3=GainShaping("constant", 0.0))
     zero.update(config)
-    out = law_class(AdaptiveLawConfig(p3=0.0, **zero)).update(1e-3, 0.0, 0.0, DT)
+    # Backward Euler: the first sample's own increment is the integral terms' value.
+    cfg = AdaptiveLawConfig(p3=0.0, integration="euler_backward", **zero)
+    out = law_class(cfg).update(1e-3, 0.0, 0.0, DT)
     assert out.effort > 0.0, term
     assert_allclose(out.effort, expected, rtol=1e-12, err_msg=term)
     # Every term is odd in e (K_p e = c1 dt p2 e^3 ...): the sign follows the error.
-    negative = law_class(AdaptiveLawConfig(p3=0.0, **zero)).update(-1e-3, 0.0, 0.0, DT)
+    negative = law_class(cfg).update(-1e-3, 0.0, 0.0, DT)
     assert_allclose(negative.effort, -expected, rtol=1e-12, err_msg=term)
 
 
 def test_feedforward_and_damping_terms_by_hand(law_class):
     """K_f a_r with r from edot only: r = 800 * 1e-3 = 0.8, a_r = 2:
     K_f = 1 * dt * 0.8 * 2 + 0.02 * 0.8 * 2 = 0.0336; K_d = 10 dt 0.8 * 1e-3 = 8e-6."""
-    cfg = AdaptiveLawConfig(c0=0.0, k0=0.0, c1=0.0)
+    cfg = AdaptiveLawConfig(c0=0.0, k0=0.0, c1=0.0, integration="euler_backward")
     out = law_class(cfg).update(0.0, 1e-3, 2.0, DT)
     assert_allclose([out.k_f, out.k_d], [0.0336, 8e-6], rtol=1e-12)
     assert_allclose(out.effort, 0.0336 * 2.0 + 8e-6 * 1e-3, rtol=1e-12)

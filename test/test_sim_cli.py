@@ -187,16 +187,18 @@ def test_console_script_fails_cleanly_and_lists():
 
 
 def test_overflow_inside_a_period_is_a_divergence_not_a_crash(tmp_path, capsys):
-    # At a 5 ms period sim1_p1 runs away so fast that the state overflows inside the RK4
-    # substeps of one period.
-    scenario = load_scenario("sim1_p1", {"timing.control_period_s": 0.005})
-    result = simulate(scenario)
+    # At a 5 ms period sim1_p1 with backward Euler runs away so fast that the state
+    # overflows inside the RK4 substeps of one period.
+    overrides = {"timing.control_period_s": 0.005,
+                 "controller.joints.shoulder.integration": "euler_backward",
+                 "controller.joints.elbow.integration": "euler_backward"}
+    result = simulate(load_scenario("sim1_p1", overrides))
     assert result.diverged_at_s is not None and result.diverged_at_s < 0.5
     assert_allclose(result.diverged_at_s, (len(result.t) + 1) * 0.005)
     assert np.all(np.isfinite(result.theta))
     # An unexpected divergence fails the run (exit status 5), with its outputs written.
-    assert main(["sim1_p1", "--out", str(tmp_path), "--quiet", "--set",
-                 "timing.control_period_s=0.005"]) == 5
+    settings = [arg for key, value in overrides.items() for arg in ("--set", f"{key}={value}")]
+    assert main(["sim1_p1", "--out", str(tmp_path), "--quiet", *settings]) == 5
     assert "DIVERGED" in capsys.readouterr().out
     assert json.loads((tmp_path / "metrics.json").read_text())["diverged_at_s"] > 0.0
 

@@ -126,7 +126,7 @@ def law_types() -> dict[str, LawType]:
                               "Seraji's 1989 decentralized adaptive law"),
         "improved_adaptive": LawType(
             "improved_adaptive", improved.improved_law_from_params,
-            adaptive_specs() + improved.improvement_specs(),
+            improved.improved_specs(),
             "thesis law with normalised gains, leakage and anti-windup (core/improved.py)"),
     }
 

@@ -48,7 +48,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from adaptive_joint_ctrl.core.law import (
@@ -56,6 +56,7 @@ from adaptive_joint_ctrl.core.law import (
     JointSample,
     LawOutput,
     adaptive_config_from_params,
+    adaptive_specs,
     clamp,
 )
 from adaptive_joint_ctrl.core.params import ParameterSpec, flatten_params
@@ -67,6 +68,12 @@ DEFAULT_GAIN_CEILING = 0.25
 # H_max, N m/s per unit of r: leaves the K_i path (C0 = 10) nearly untouched and caps the
 # K_f path, whose rate C3 a_r^2 reaches 1560 at p = 0.5 s (measured: docs/comparison.md).
 DEFAULT_RATE_CEILING = 100.0
+# The improved variant keeps its own integration rule, not the thesis law's default
+# (euler_forward): the current sample's increment acts as extra proportional weight
+# (C_i dt), which the normalised gains leave room for. Under euler_forward the variant
+# tracks worse in most cases and diverges on sim2_p1 at 5 ms (docs/comparison.md,
+# "improved", side by side). A scenario may still set ``integration``.
+IMPROVED_INTEGRATION = "euler_backward"
 
 
 @dataclass(frozen=True)
@@ -103,7 +110,8 @@ class ImprovedAdaptiveJointLaw:
     Parameters
     ----------
     config : AdaptiveLawConfig, optional
-        The thesis law's parameters (section 4 joint 1 values by default).
+        The thesis law's parameters (section 4 joint 1 values, with
+        ``IMPROVED_INTEGRATION``, by default).
     improvement : ImprovementConfig, optional
         The modifications; ``ImprovementConfig(0.0, 0.0, 0.0, False)`` is the thesis law.
 
@@ -115,7 +123,8 @@ class ImprovedAdaptiveJointLaw:
 
     def __init__(self, config: AdaptiveLawConfig | None = None,
                  improvement: ImprovementConfig | None = None) -> None:
-        self.config = config if config is not None else AdaptiveLawConfig()
+        self.config = (config if config is not None
+                       else AdaptiveLawConfig(integration=IMPROVED_INTEGRATION))
         self.improvement = improvement if improvement is not None else ImprovementConfig()
         self.reset()
 
@@ -199,6 +208,14 @@ class ImprovedAdaptiveJointLaw:
 IMPROVEMENT_KEYS = ("gain_ceiling", "rate_ceiling", "leakage", "freeze_when_saturated")
 
 
+def improved_specs() -> tuple[ParameterSpec, ...]:
+    """Every parameter of ``improved_adaptive``: the thesis law's, with the variant's own
+    integration rule as default, and the four of ``improvement_specs``."""
+    thesis = tuple(replace(spec, default=IMPROVED_INTEGRATION) if spec.name == "integration"
+                   else spec for spec in adaptive_specs())
+    return thesis + improvement_specs()
+
+
 def improvement_specs() -> tuple[ParameterSpec, ...]:
     """The four parameters the improved variant adds to ``thesis_adaptive``'s."""
     d = ImprovementConfig()
@@ -220,6 +237,7 @@ def improved_law_from_params(params: Mapping[str, Any]) -> ImprovedAdaptiveJoint
     """Build the improved law from nested or dotted parameters; unknown names refused."""
     flat = flatten_params(params)
     thesis = {k: v for k, v in flat.items() if k not in IMPROVEMENT_KEYS}
+    thesis.setdefault("integration", IMPROVED_INTEGRATION)
     values: dict[str, Any] = {}
     for key in ("gain_ceiling", "rate_ceiling", "leakage"):
         if key in flat:

@@ -72,9 +72,14 @@ class AdaptiveLawConfig:
         Include the ``f3 r a_r`` term (whether simulation 2 removes it too is not stated).
     integration : str
         How the integrals advance over a period ``dt`` with integrand ``g_k``:
-        ``"euler_backward"`` ``I_k = I_{k-1} + dt g_k`` (the current sample counts, the
-        default); ``"euler_forward"`` the gains use ``I_{k-1}`` and the integral is
-        updated after; ``"trapezoidal"`` ``I_k = I_{k-1} + dt (g_k + g_{k-1}) / 2``.
+        ``"euler_forward"`` (the default) the gains use ``I_{k-1}``, the integrals up to
+        the previous sample, and ``g_k`` is added after the effort: chapter 5's "the
+        theoretical inertia calculated from the previous period's information is used",
+        and the rule under which figure 5.1 (ch5_est_p1) runs at 1 ms;
+        ``"euler_backward"`` ``I_k = I_{k-1} + dt g_k`` (the current sample counts);
+        ``"trapezoidal"`` ``I_k = I_{k-1} + dt (g_k + g_{k-1}) / 2``. The rules differ by
+        the own-sample increment ``dt C_i g_k``: backward acts like forward with each
+        proportional weight raised by ``C_i dt`` (docs/reproduction.md).
     effort_limit : float or None
         Symmetric clamp on the returned effort, N m; None for no limit.
     """
@@ -91,7 +96,7 @@ class AdaptiveLawConfig:
     f3: GainShaping = field(default_factory=lambda: GainShaping("constant", 0.02))
     accelerator_ki: bool = True
     accelerator_kf: bool = True
-    integration: str = "euler_backward"
+    integration: str = "euler_forward"
     effort_limit: float | None = None
 
     def __post_init__(self) -> None:

@@ -267,7 +267,8 @@ IMPROVED_CASES = (("sim1_p1", 0.001), ("sim1_p3", 0.001), ("sim4_all", 0.001),
 
 
 def improved_variants() -> tuple[sweeps.ControllerSpec, ...]:
-    """The thesis law, each of the two normalisations alone, and the improved default."""
+    """The thesis law, each of the two normalisations alone, the improved default (on its
+    own rule, euler_backward), and the improved default on the thesis law's rule."""
     return (
         sweeps.ControllerSpec("thesis", "thesis_adaptive", from_scenario=True),
         sweeps.ControllerSpec("gain ceiling only", "improved_adaptive", True,
@@ -275,6 +276,8 @@ def improved_variants() -> tuple[sweeps.ControllerSpec, ...]:
         sweeps.ControllerSpec("rate ceiling only", "improved_adaptive", True,
                               every_joint={"gain_ceiling": 0.0}),
         sweeps.ControllerSpec("improved (both)", "improved_adaptive", from_scenario=True),
+        sweeps.ControllerSpec("improved, euler_forward", "improved_adaptive", True,
+                              every_joint={"integration": "euler_forward"}),
     )
 
 

@@ -25,12 +25,14 @@ import argparse
 import dataclasses
 import math
 import re
+import shlex
 import sys
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 
 from adaptive_joint_ctrl.core.law import (
     AdaptiveJointLaw,
@@ -55,6 +57,8 @@ P05_PERIODS_S = (0.001, 0.0005, 0.00025, 0.0001, 0.00005, 0.000025)
 P05_SWEEP_DURATION_S = 1.0  # the motion and its settling; every runaway starts before 0.1 s
 RULES = ("euler_backward", "euler_forward", "trapezoidal")
 SUBSTEP_CHECK = ("sim1_p1", "sim1_p3", "sim3_drop", "sim4_all")
+# The torque pulse that shows how close to its edge figure 5.1 runs at 1 ms, N m.
+MICRO_TORQUE_N_M = 1e-6
 
 
 @dataclasses.dataclass
@@ -233,9 +237,9 @@ def accelerator_block(by_name: Mapping[str, Case]) -> str:
                    "sign changes of e, sim1 / sim2", "max abs tau [N m], sim1 / sim2"], rows)
 
 
-def inertia_block(by_name: Mapping[str, Case], extra: Mapping[str, Case]) -> str:
+def inertia_block(by_name: Mapping[str, Case]) -> str:
     """Chapter 5: estimated against constant inertia, same period for both."""
-    pairs = (("p = 1 s at 0.5 ms", extra["sim1_p1@0.5ms"], by_name["ch5_est_p1_dt05ms"]),
+    pairs = (("p = 1 s at 1 ms", by_name["sim1_p1"], by_name["ch5_est_p1"]),
              ("p = 3 s at 1 ms", by_name["sim1_p3"], by_name["ch5_est_p3"]),
              ("p = 0.5 s at 0.05 ms", by_name["ch5_const_p05_dt50us"],
               by_name["ch5_est_p05_dt50us"]))
@@ -271,15 +275,42 @@ def period_cases(name: str, periods: Sequence[float], duration_s: float | None =
     return cases
 
 
+def _rule_overrides(rule: str) -> dict[str, str]:
+    return {f"controller.joints.{joint}.integration": rule for joint in ("shoulder", "elbow")}
+
+
 def rule_cases() -> list[Case]:
+    """ch5_est_p1 and sim2_p1 under each integration rule; ch5_est_p1's edge under the
+    default rule (a longer period, a micro-torque); and the default with each ``f3``
+    raised by ``C3 dt``, which is what the backward rule's own-sample increment adds."""
     cases = []
     for period in (0.001, 0.0005):
         for rule in RULES:
-            overrides = {"timing.control_period_s": period,
-                         "controller.joints.shoulder.integration": rule,
-                         "controller.joints.elbow.integration": rule}
+            overrides = {"timing.control_period_s": period, **_rule_overrides(rule)}
             cases.append(run_case("ch5_est_p1", overrides,
                                   f"ch5_est_p1 @ {period * 1e3:g} ms, {rule}"))
+    cases.append(run_case("ch5_est_p1", {"timing.control_period_s": 0.00105},
+                          "ch5_est_p1 @ 1.05 ms, euler_forward"))
+    pulse = [{"type": "constant_torque", "torques": {"elbow": MICRO_TORQUE_N_M},
+              "t_start_s": 0.2, "t_end_s": 0.3}]
+    cases.append(run_case("ch5_est_p1", {"disturbances": pulse},
+                          f"ch5_est_p1 @ 1 ms, euler_forward, {MICRO_TORQUE_N_M:g} N m on "
+                          "the elbow over 0.2-0.3 s"))
+    scenario = load_scenario("ch5_est_p1")
+    dt = scenario.timing.control_period_s
+    retuned = {}
+    for joint in scenario.joint_names:
+        params = scenario.controller_params[joint]
+        retuned[f"controller.joints.{joint}.f3.value"] = round(
+            params["f3"]["value"] + params["c3"] * dt, 12)
+    cases.append(run_case("ch5_est_p1", retuned,
+                          "ch5_est_p1 @ 1 ms, euler_forward, f3 raised by C3 dt"))
+    for period, substeps in ((0.001, 4), (0.00005, 1)):
+        for rule in RULES:
+            overrides = {"timing.control_period_s": period, "timing.plant_substeps": substeps,
+                         **_rule_overrides(rule)}
+            cases.append(run_case("sim2_p1", overrides,
+                                  f"sim2_p1 @ {period * 1e3:g} ms, {rule}"))
     return cases
 
 
@@ -335,9 +366,19 @@ def command_block(cases: Sequence[Case]) -> str:
     for case in cases:
         name = case.scenario.name
         lines.append(f"adaptive-joint-sim {name} --out out/{_slug(case.label)} "
-                     + " ".join(f"--set {k}={v}" for k, v in case.overrides.items()))
+                     + " ".join(f"--set {_cli_setting(k, v)}"
+                                for k, v in case.overrides.items()))
     lines.append("```")
     return "\n".join(line.rstrip() for line in lines)
+
+
+def _cli_setting(key: str, value: Any) -> str:
+    """``KEY=VALUE`` as ``--set`` reads it; a list or mapping in YAML flow style, quoted
+    for the shell."""
+    if isinstance(value, (list, dict)):
+        flow = yaml.safe_dump(value, default_flow_style=True, width=10**6).strip()
+        return shlex.quote(f"{key}={flow}")
+    return f"{key}={value}"
 
 
 def _slug(label: str) -> str:
@@ -400,7 +441,7 @@ def build_blocks(figures: Path | None, progress: Callable[[str], None]) -> dict[
     by_name = {c.scenario.name: c for c in cases}
     progress("control-period sweep of sim1_p1")
     sweep = period_cases("sim1_p1", SWEEP_PERIODS_S)
-    extra = {"sim1_p1@0.5ms": sweep[1], "sim1_p1@2ms": sweep[3]}
+    extra = {"sim1_p1@2ms": sweep[3]}
     progress("p = 0.5 s sweeps")
     p05 = (period_cases("ch5_const_p05", P05_PERIODS_S, P05_SWEEP_DURATION_S, 0.00025)
            + period_cases("ch5_est_p05", P05_PERIODS_S, P05_SWEEP_DURATION_S, 0.00025))
@@ -416,7 +457,7 @@ def build_blocks(figures: Path | None, progress: Callable[[str], None]) -> dict[
     return {
         "scenarios": metrics_table(cases),
         "accelerator": accelerator_block(by_name),
-        "inertia": inertia_block(by_name, extra),
+        "inertia": inertia_block(by_name),
         "period_sweep": metrics_table(sweep) + "\n\n" + command_block(sweep),
         "p05_sweep": metrics_table(p05) + "\n\n" + command_block(p05),
         "rules": metrics_table(rules) + "\n\n" + command_block(rules),

@@ -68,7 +68,7 @@
     f3.value: 0.02
     accelerator_ki: true
     accelerator_kf: true
-    integration: euler_backward
+    integration: euler_forward
     effort_limit: 0.0
     inertia_estimate.constant: 0.0
     inertia_estimate.cos_coefficient: 0.0
@@ -94,7 +94,7 @@
     f3.value: 0.005
     accelerator_ki: true
     accelerator_kf: true
-    integration: euler_backward
+    integration: euler_forward
     effort_limit: 0.0
     inertia_estimate.constant: 0.0
     inertia_estimate.cos_coefficient: 0.0

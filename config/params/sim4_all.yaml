@@ -70,7 +70,7 @@
     f3.value: 0.02
     accelerator_ki: true
     accelerator_kf: true
-    integration: euler_backward
+    integration: euler_forward
     effort_limit: 0.0
     inertia_estimate.constant: 0.0
     inertia_estimate.cos_coefficient: 0.0
@@ -96,7 +96,7 @@
     f3.value: 0.005
     accelerator_ki: true
     accelerator_kf: true
-    integration: euler_backward
+    integration: euler_forward
     effort_limit: 0.0
     inertia_estimate.constant: 0.0
     inertia_estimate.cos_coefficient: 0.0

@@ -5,12 +5,12 @@ description: >
   Chapter 5 (figure 5.1): p = 1 s with the estimated time-varying inertia and the section
   5.1 gains.
 thesis_figure: "5.1"
-expect_divergence: >
-  At the edge of sampled-data stability at 1 ms: near the peak reference acceleration
-  (t = p/4) the k3 m_hat r a_r term acts as a velocity gain k3 m_hat p3 a_r^2 of about
-  2000 N m s/rad on the shoulder and lambda_max(M^-1 K) dt passes 2: diverges at 0.246 s.
-  Stable at 0.5 ms (ch5_est_p1_dt05ms) or with integration euler_forward. See
-  docs/reproduction.md.
+# No expect_divergence: it runs to the end under the default integration rule
+# (euler_forward), at the edge of sampled-data stability: near the peak reference
+# acceleration (t = p/4) the k3 m_hat r a_r term acts as a velocity gain of about
+# 2000 N m s/rad on the shoulder and lambda_max(M^-1 K) dt reaches 2.45. Under
+# euler_backward or trapezoidal it diverges at 0.246 / 0.277 s, and so it does under the
+# default with a 1e-6 N m torque pulse or a 1.05 ms period. See docs/reproduction.md.
 plant:
   model: puma560_2link
   joint_names: [shoulder, elbow]

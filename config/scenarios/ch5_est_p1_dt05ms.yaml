@@ -1,9 +1,10 @@
-# Variant of ch5_est_p1 (figure 5.1) with a 0.5 ms control period: stable, where the thesis case
-# at 1 ms sits at the edge of sampled-data stability and diverges.
+# Variant of ch5_est_p1 (figure 5.1) with a 0.5 ms control period: stable under every
+# integration rule, where the thesis case at 1 ms sits at the edge of sampled-data stability.
 name: ch5_est_p1_dt05ms
 description: >
-  Variant of ch5_est_p1 (figure 5.1) with a 0.5 ms control period: stable, where the
-  thesis case at 1 ms sits at the edge of sampled-data stability and diverges.
+  Variant of ch5_est_p1 (figure 5.1) with a 0.5 ms control period: stable under every
+  integration rule, where the thesis case at 1 ms sits at the edge of sampled-data
+  stability.
 plant:
   model: puma560_2link
   joint_names: [shoulder, elbow]
