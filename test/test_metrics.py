@@ -79,3 +79,18 @@ def test_sinusoid_rms_and_total_variation():
 def test_bad_shapes_refused(t, error, effort):
     with pytest.raises(ValueError):
         joint_metrics(t, error, effort)
+
+
+def test_effort_figures_are_over_the_samples_present():
+    """A realtime run's unanswered steps are NaN efforts: the effort figures skip them
+    (each sample against the one present before it) and say how many there were."""
+    effort = np.array([0.0, 10.0, math.nan, math.nan, 3.0, 2.0])
+    m = joint_metrics(T, ERROR, effort)
+    assert_allclose(m.max_abs_effort, 10.0)
+    # |10 - 0| + |3 - 10| + |2 - 3| = 18
+    assert_allclose(m.effort_total_variation, 18.0)
+    assert m.effort_samples_missing == 2
+    assert joint_metrics(T, ERROR, EFFORT).effort_samples_missing == 0
+    empty = joint_metrics(T, ERROR, np.full(6, math.nan))
+    assert math.isnan(empty.max_abs_effort) and math.isnan(empty.effort_total_variation)
+    assert empty.effort_samples_missing == 6

@@ -27,6 +27,7 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 REQUIRED_JOINT_COLUMNS = ("theta_r", "theta", "e", "effort", "k_i", "k_p", "k_d", "k_f")
 METRIC_KEYS = {"max_abs_error_rad", "rms_error_rad", "max_abs_effort",
                "effort_total_variation", "final_abs_error_rad", "settling_time_s",
+               "effort_samples_missing",
                "settle_tolerance_rad"}
 SHORT = ["--set", "timing.duration_s=0.2", "--quiet"]
 
@@ -99,6 +100,26 @@ def test_non_finite_metrics_are_json_null():
     json.dumps(values, allow_nan=False)
 
 
+def test_missing_effort_samples_are_counted_not_blank():
+    """A realtime run's unanswered steps (NaN efforts, as the bring-up rebuilds them): the
+    effort figures come from the samples present, and the count of the others is in
+    metrics.json and in the table."""
+    result = simulate(load_scenario("sim1_p1", {"timing.duration_s": 0.05}))
+    present = result.effort[:, 1].copy()
+    result.effort[[3, 4, 20], 1] = math.nan
+    metrics = run_files.metrics_dict(result)
+    elbow = metrics["joints"]["elbow"]
+    assert elbow["effort_samples_missing"] == 3
+    assert metrics["joints"]["shoulder"]["effort_samples_missing"] == 0
+    kept = np.delete(present, [3, 4, 20])
+    assert_allclose(elbow["max_abs_effort"], np.max(np.abs(kept)), rtol=0)
+    assert_allclose(elbow["effort_total_variation"], np.sum(np.abs(np.diff(kept))), rtol=1e-12)
+    row = next(line for line in run_files.metrics_table([metrics]).splitlines()
+               if line.startswith("| sim1_p1 | elbow |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[5] != "-" and cells[6] != "-" and cells[7] == "3"
+
+
 def _short_copy(src: str, name: str, directory: Path) -> None:
     raw = dict(load_scenario(src).raw)
     raw["name"] = name
@@ -125,6 +146,7 @@ def test_all_writes_each_run_and_a_metrics_table(tmp_path):
             cells = [c.strip() for c in row.strip("|").split("|")]
             assert_allclose(float(cells[2]), values["max_abs_error_rad"] * 1e3, rtol=1e-3)
             assert_allclose(float(cells[6]), values["effort_total_variation"], rtol=1e-3)
+            assert cells[7] == "0" == str(values["effort_samples_missing"])
     assert table.count("| short_") == 4
 
 

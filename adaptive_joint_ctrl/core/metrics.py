@@ -21,14 +21,18 @@ class JointMetrics:
     max_abs_error_rad, rms_error_rad, final_abs_error_rad : float
         Max, RMS and last value of ``|e|``, rad.
     max_abs_effort : float
-        Max ``|tau|``, N m.
+        Max ``|tau|``, N m, over the effort samples present.
     effort_total_variation : float
-        ``sum |tau_k - tau_{k-1}|``, N m: the smoothness figure (lower is smoother).
+        ``sum |tau_k - tau_{k-1}|``, N m: the smoothness figure (lower is smoother), over
+        the effort samples present, each against the one present before it.
     settling_time_s : float or None
         First time after which ``|e|`` stays within ``settle_tolerance_rad`` to the end;
         None when it never does (or the run diverged).
     settle_tolerance_rad : float
         Band used for the settling time, rad.
+    effort_samples_missing : int
+        Steps without an effort sample (NaN): a realtime run's steps that no controller
+        answered in time. The two effort figures leave them out.
     """
 
     max_abs_error_rad: float
@@ -38,6 +42,7 @@ class JointMetrics:
     final_abs_error_rad: float
     settling_time_s: float | None
     settle_tolerance_rad: float
+    effort_samples_missing: int = 0
 
     def as_dict(self) -> dict[str, float | None]:
         return asdict(self)
@@ -66,7 +71,7 @@ def joint_metrics(t: np.ndarray, error: np.ndarray, effort: np.ndarray,
     error : ndarray, shape (N,)
         Tracking error, rad.
     effort : ndarray, shape (N,)
-        Commanded effort, N m.
+        Commanded effort, N m; NaN where the sample is missing.
     settle_tolerance_rad : float
         Band for the settling time, rad.
     """
@@ -76,12 +81,15 @@ def joint_metrics(t: np.ndarray, error: np.ndarray, effort: np.ndarray,
     if not (t.shape == error.shape == effort.shape) or t.ndim != 1 or len(t) == 0:
         raise ValueError("t, error and effort must be 1-D arrays of one nonzero length")
     abs_error = np.abs(error)
+    present = effort[~np.isnan(effort)]
     return JointMetrics(
         max_abs_error_rad=float(np.max(abs_error)),
         rms_error_rad=float(math.sqrt(np.mean(error ** 2))),
-        max_abs_effort=float(np.max(np.abs(effort))),
-        effort_total_variation=float(np.sum(np.abs(np.diff(effort)))),
+        max_abs_effort=float(np.max(np.abs(present))) if present.size else math.nan,
+        effort_total_variation=(float(np.sum(np.abs(np.diff(present)))) if present.size
+                                else math.nan),
         final_abs_error_rad=float(abs_error[-1]),
         settling_time_s=settling_time(t, error, settle_tolerance_rad),
         settle_tolerance_rad=settle_tolerance_rad,
+        effort_samples_missing=int(len(effort) - present.size),
     )

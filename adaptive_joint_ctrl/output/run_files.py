@@ -28,8 +28,10 @@ runs can be compared file against file.
 ``metrics.json``
     ``{"scenario": str, "joints": {"<joint>": {"max_abs_error_rad", "rms_error_rad",
     "max_abs_effort", "effort_total_variation", "final_abs_error_rad", "settling_time_s",
-    "settle_tolerance_rad"}}, "diverged_at_s": float or null, "event_times": [[t_s,
-    label], ...], "n_steps": int, "duration_s": float}``. Non-finite numbers are written
+    "settle_tolerance_rad", "effort_samples_missing"}}, "diverged_at_s": float or null,
+    "event_times": [[t_s, label], ...], "n_steps": int, "duration_s": float}``. The two
+    effort figures are over the samples present; ``effort_samples_missing`` counts the
+    steps without one (a realtime run's unanswered steps). Non-finite numbers are written
     as ``null`` (JSON has no NaN).
 """
 
@@ -70,7 +72,7 @@ JOINT_COLUMNS: tuple[tuple[str, str | None], ...] = (
 
 METRIC_KEYS = ("max_abs_error_rad", "rms_error_rad", "max_abs_effort",
                "effort_total_variation", "final_abs_error_rad", "settling_time_s",
-               "settle_tolerance_rad")
+               "settle_tolerance_rad", "effort_samples_missing")
 
 
 def timeseries_header(joint_names: tuple[str, ...] | list[str]) -> list[str]:
@@ -235,14 +237,16 @@ def format_value(value: float | None, scale: float = 1.0, digits: int = 4) -> st
 def metrics_table(rows: Sequence[dict[str, Any]]) -> str:
     """A Markdown table of ``metrics.json`` contents, one line per scenario and joint."""
     lines = ["| scenario | joint | max abs e [mrad] | rms e [mrad] | final abs e [rad] | "
-             "max abs effort [N m] | effort TV [N m] | settling [s] | diverged at [s] |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "max abs effort [N m] | effort TV [N m] | effort samples missing | "
+             "settling [s] | diverged at [s] |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for metrics in rows:
         for joint, m in metrics["joints"].items():
             cells = (format_value(m["max_abs_error_rad"], 1e3),
                      format_value(m["rms_error_rad"], 1e3),
                      format_value(m["final_abs_error_rad"], 1.0, 3),
                      format_value(m["max_abs_effort"]), format_value(m["effort_total_variation"]),
+                     str(m.get("effort_samples_missing", 0)),
                      format_value(m["settling_time_s"]), format_value(metrics["diverged_at_s"]))
             lines.append(f"| {metrics['scenario']} | {joint} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
