@@ -18,6 +18,12 @@ sim time, it refuses ``use_sim_time``.
   ``joint_states``, ``applied_effort`` and ``disturbance`` follow once its efforts are
   in (or after the next tick's states), in the slack of the period.
 
+``miss_rate``, ``miss_seed`` and ``miss_burst`` inject seeded deadline misses
+(``plant_sim.misses``): at a step drawn late the plant applies the previous period's
+torque, whatever effort arrived. The draws are the offline runner's, so a seed gives the
+same run in lockstep; in realtime they add to the real misses and are counted apart
+(``injected_misses``).
+
 See docs/ros_interface.md.
 """
 
@@ -49,6 +55,7 @@ from adaptive_joint_ctrl.runtime.endpoints import publisher, subscription
 from adaptive_joint_ctrl.runtime.node_process import spin_node
 from adaptive_joint_ctrl.runtime.params import declare
 from plant_sim.disturbances import DisturbanceSchedule, disturbance_from_dict
+from plant_sim.misses import MissModel
 from plant_sim.model import PlantConditions, Puma560Params
 from plant_sim.models import build_arm_model, has_compiled_step
 from plant_sim.stepper import DIVERGENCE_SPEED_RAD_S, PlantStepper
@@ -58,7 +65,8 @@ PUBLISHER_CONFLICT = "effort_publisher_conflict"
 BAD_KEYS = (conversions.NON_FINITE, conversions.WRONG_JOINT, conversions.BAD_ARRAYS,
             conversions.STALE_STAMP, DUPLICATE_EFFORT, PUBLISHER_CONFLICT)
 OTHER_KEYS = ("steps", "effort_timeouts", "safe_actions", "deadline_misses", "late_efforts",
-              "saturated", "resets", "external_torques", "state_resends", "repeated_efforts")
+              "saturated", "resets", "external_torques", "state_resends", "repeated_efforts",
+              "injected_misses", "deadline_miss_runs")
 SIM_TIME_REFUSAL = ("use_sim_time must be false: plant_sim is the source of sim time (it "
                     "publishes the clock) and cannot run on it")
 
@@ -163,9 +171,10 @@ class PlantSimNode(Node):
             raise ValueError(f"plant_step is 'compiled' but the {cfg['model']} model has no "
                              "compiled step here (plant_sim._puma_rk4 is the two-link arm's, "
                              "built where a C compiler was at install time)")
+        misses = MissModel(cfg["miss_rate"], cfg["miss_seed"], cfg["miss_burst"] or None)
         return PlantStepper(model, schedule, limits_from_param(cfg["effort_limits"]),
                             cfg["control_period"], cfg["plant_substeps"], initial,
-                            cfg["plant_step"])
+                            cfg["plant_step"], misses)
 
     @property
     def plant_step(self) -> str:
@@ -213,6 +222,7 @@ class PlantSimNode(Node):
         self._latest_effort = [0.0] * n
         self._latest_effort_at: list[int | None] = [None] * n
         self._latest_effort_stamp = [-1] * n
+        self._missed_last_tick = False
 
     # --- start and readiness ---------------------------------------------------------
 
@@ -421,6 +431,10 @@ class PlantSimNode(Node):
                 efforts.append(self._latest_effort[j])
         if not fresh:
             self.diagnostics.count("deadline_misses")
+            if not self._missed_last_tick:
+                # Runs of consecutive misses: misses / runs is the mean burst length.
+                self.diagnostics.count("deadline_miss_runs")
+        self._missed_last_tick = not fresh
         self._advance(efforts)
 
     def _advance(self, efforts: list[float]) -> None:
@@ -428,6 +442,8 @@ class PlantSimNode(Node):
         # The run-time torque goes in after the actuator's limit, like the schedule's.
         extra = self._external_runtime if any(self._external_runtime) else ()
         applied, external, saturated = self.stepper.advance(efforts, extra)
+        if self.stepper.last_step_late:
+            self.diagnostics.count("injected_misses")
         self._last_applied = list(applied)
         if stamp_ns == self._resent_ns:
             self._resent_efforts = self._efforts
@@ -510,10 +526,13 @@ class PlantSimNode(Node):
                                      "process_cpu_us_per_step": f"{cpu_us:.0f}"})
         self.diagnostics.publish()  # refreshes the latency figures first
         timing = ""
+        if self.stepper.misses is not None:
+            timing = f"; injected misses {self.stepper.late_steps}"
         if self.realtime:
             values = self.diagnostics.status_fields()[2]
-            timing = (f"; deadline misses {values['deadline_misses']} (rate "
-                      f"{values.get('deadline_miss_rate', 'n/a')}), latency p50/p99/max "
+            timing += (f"; deadline misses {values['deadline_misses']} (rate "
+                      f"{values.get('deadline_miss_rate', 'n/a')}, in "
+                      f"{values['deadline_miss_runs']} runs), latency p50/p99/max "
                       + "/".join(values.get(f"latency_us_{q}", "n/a")
                                  for q in ("p50", "p99", "max")) + " us")
         (self.get_logger().error if diverged else self.get_logger().info)(

@@ -10,6 +10,7 @@ from collections.abc import Callable, Sequence
 
 from plant_sim.disturbances import DisturbanceSchedule
 from plant_sim.integrator import integrate_held
+from plant_sim.misses import MissModel
 from plant_sim.model import ArmModel, arm_derivative
 
 
@@ -33,12 +34,18 @@ class PlantStepper:
     does, in Python and compiled) is integrated through that fused RK4 step, which is
     bit-identical to the generic path; any other ``ArmModel`` goes through
     ``integrate_held`` on ``arm_derivative``.
+
+    ``misses`` (a ``MissModel``) makes steps late on purpose: at a late step the plant
+    applies the actuator torque it applied over the previous period (zero at the first
+    step), as a realtime deadline miss would, whatever effort it was given.
     """
 
     def __init__(self, model: ArmModel, schedule: DisturbanceSchedule,
                  effort_limits: Sequence[float | None], period_s: float, substeps: int,
-                 initial_state: Sequence[float], implementation: str = "auto") -> None:
+                 initial_state: Sequence[float], implementation: str = "auto",
+                 misses: MissModel | None = None) -> None:
         self.model = model
+        self.misses = misses if misses is not None and misses.active else None
         # Which fused step to take ("auto", "compiled", "python"; see held_step_function):
         # all give the same doubles.
         self.implementation = implementation
@@ -52,6 +59,12 @@ class PlantStepper:
     def reset(self) -> None:
         self.state = self.initial_state
         self.step_index = 0
+        self.held_actuator = (0.0,) * self.model.n_joints
+        # Late steps drawn by ``misses`` so far, and whether the last step was one.
+        self.late_steps = 0
+        self.last_step_late = False
+        if self.misses is not None:
+            self.misses.reset()
         # (conditions, held step ``f(t, x, u) -> x at the period's end``), rebuilt when the
         # disturbance schedule changes the conditions.
         self._dynamics_cache: tuple[object, Callable] | None = None
@@ -81,7 +94,8 @@ class PlantStepper:
 
         The held input is the limited actuator torque, plus ``extra_torque`` if given,
         plus the schedule's external torque; the conditions (payload, gravity scale) are
-        those of the schedule at the period's start.
+        those of the schedule at the period's start. At a step that ``misses`` draws late,
+        the previous period's actuator torque stands in for ``efforts``.
 
         Parameters
         ----------
@@ -101,7 +115,12 @@ class PlantStepper:
             Number of joints clamped by the limits.
         """
         t = self.time_s
+        self.last_step_late = self.misses is not None and self.misses.late()
+        if self.last_step_late:
+            self.late_steps += 1
+            efforts = self.held_actuator
         actuator, external, saturated = self.applied_torque(efforts, t)
+        self.held_actuator = actuator
         conditions = self.schedule.conditions_at(t)
         if self._dynamics_cache is None or self._dynamics_cache[0] != conditions:
             self._dynamics_cache = (conditions, self._held_step(conditions))

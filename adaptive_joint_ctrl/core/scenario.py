@@ -7,7 +7,6 @@ All values are SI units and radians. See ``config/scenarios/*.yaml`` and docs/sc
 from __future__ import annotations
 
 import copy
-import dataclasses
 import difflib
 import math
 import sys
@@ -32,6 +31,7 @@ from plant_sim.disturbances import (
     DisturbanceSchedule,
     disturbance_from_dict,
 )
+from plant_sim.misses import MissModel, check_miss_parameters
 from plant_sim.model import ArmModel, PlantConditions
 from plant_sim.models import DEFAULT_MODEL, NO_OFFSET, build_arm_model
 
@@ -43,11 +43,16 @@ MAX_STEPS = 1_000_000
 
 @dataclass(frozen=True)
 class Timing:
-    """Control period (s), RK4 substeps per period, and run length (s)."""
+    """Control period (s), RK4 substeps per period, run length (s), and seeded deadline
+    misses: the late fraction ``miss_rate`` (0 to 1), its ``miss_seed`` and the mean late
+    run ``miss_burst`` (periods; None: independent draws). See ``plant_sim.misses``."""
 
     control_period_s: float = 0.001
     plant_substeps: int = 4
     duration_s: float = 3.0
+    miss_rate: float = 0.0
+    miss_seed: int = 0
+    miss_burst: float | None = None
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.control_period_s) and self.control_period_s > 0.0):
@@ -62,6 +67,11 @@ class Timing:
             raise ValueError(f"timing: duration_s / control_period_s is {self.n_steps} "
                              f"steps, more than the {MAX_STEPS} a run may take (its time "
                              "series and reference are held in memory)")
+        check_miss_parameters(self.miss_rate, self.miss_seed, self.miss_burst)
+
+    def miss_model(self) -> MissModel:
+        """A fresh ``MissModel`` of these miss parameters."""
+        return MissModel(self.miss_rate, self.miss_seed, self.miss_burst)
 
     @property
     def n_steps(self) -> int:
@@ -183,9 +193,8 @@ def _effort_limits(plant: Mapping[str, Any], names: tuple[str, ...]) -> tuple[fl
 
 
 def _timing_from_dict(values: Mapping[str, Any]) -> Timing:
-    # Keys of the schema that this Timing does not take yet are left to it.
-    known = {f.name for f in dataclasses.fields(Timing)}
-    return Timing(**{k: v for k, v in values.items() if k in known})
+    # The schema has refused every other key already.
+    return Timing(**values)
 
 
 def scenario_from_dict(raw: Mapping[str, Any], source: str = "") -> Scenario:

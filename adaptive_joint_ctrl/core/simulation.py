@@ -70,10 +70,14 @@ class ClosedLoop:
         timing = scenario.timing
         self.plant = PlantStepper(scenario.model, scenario.schedule(),
                                   scenario.plant_effort_limits, timing.control_period_s,
-                                  timing.plant_substeps, scenario.initial_state())
+                                  timing.plant_substeps, scenario.initial_state(),
+                                  misses=timing.miss_model())
 
     def step(self) -> tuple[float, list, list[LawOutput], tuple, tuple]:
         """One control step at ``t_k``: measure, control, apply, integrate to ``t_k+1``.
+
+        The controller runs at every step; at a step the scenario's miss model draws late,
+        the plant applies the previous period's torque instead of its effort.
 
         Returns ``(t_k, refs, outputs, applied, external)``.
         """

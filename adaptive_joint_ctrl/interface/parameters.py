@@ -21,6 +21,7 @@ from adaptive_joint_ctrl.core.controllers import law_types
 from adaptive_joint_ctrl.core.law import inertia_parameter_specs
 from adaptive_joint_ctrl.core.params import ParameterSpec
 from adaptive_joint_ctrl.interface.topics import MAX_RECORD_DEPTH, TELEMETRY_DEPTH
+from plant_sim.misses import MAX_MISS_SEED
 from plant_sim.model import HELD_STEP_IMPLEMENTATIONS, Puma560Params
 from plant_sim.models import DEFAULT_MODEL, MODEL_KINDS, NO_OFFSET, model_joint_names
 
@@ -186,6 +187,13 @@ def plant_params(model: str = DEFAULT_MODEL) -> tuple[RosParam, ...]:
                  choices=HELD_STEP_IMPLEMENTATIONS, read_only=True),
         RosParam("duration", 3.0, "run length, s; 0 = until stopped", 0.0, 1e7,
                  read_only=True),
+        RosParam("miss_rate", 0.0, "injected deadline misses: late fraction of the steps, "
+                 "at which the previous period's torque is held (plant_sim.misses)", 0.0, 1.0,
+                 read_only=True),
+        RosParam("miss_seed", 0, "seed of the injected misses", 0, MAX_MISS_SEED,
+                 read_only=True),
+        RosParam("miss_burst", 0.0, "mean run of injected late steps, periods (>= 1); "
+                 "0 = independent draws", 0.0, 1e9, read_only=True),
         RosParam("payload_kg", 0.0, "initial payload, kg", 0.0, 1e4, read_only=True),
         RosParam("gravity_scale", 1.0, "initial gravity multiplier", -100.0, 100.0,
                  read_only=True),

@@ -94,6 +94,9 @@ def plant_values(scenario: Scenario) -> dict[str, Any]:
         "control_period": timing.control_period_s,
         "plant_substeps": timing.plant_substeps,
         "duration": timing.duration_s,
+        "miss_rate": float(timing.miss_rate),
+        "miss_seed": timing.miss_seed,
+        "miss_burst": 0.0 if timing.miss_burst is None else float(timing.miss_burst),
         "payload_kg": scenario.initial_conditions.payload_kg,
         "gravity_scale": scenario.initial_conditions.gravity_scale,
         "effort_limits": [0.0 if lim is None else float(lim)

@@ -20,6 +20,9 @@
     control_period: 0.001
     plant_substeps: 4
     duration: 3.0
+    miss_rate: 0.0
+    miss_seed: 0
+    miss_burst: 0.0
     payload_kg: 10.0
     gravity_scale: 1.0
     effort_limits:
@@ -87,7 +90,7 @@
     f3.value: 0.00383
     accelerator_ki: true
     accelerator_kf: true
-    integration: euler_backward
+    integration: euler_forward
     effort_limit: 0.0
     inertia_estimate.constant: 0.0
     inertia_estimate.cos_coefficient: 0.0
@@ -113,7 +116,7 @@
     f3.value: 0.0204
     accelerator_ki: true
     accelerator_kf: true
-    integration: euler_backward
+    integration: euler_forward
     effort_limit: 0.0
     inertia_estimate.constant: 0.0
     inertia_estimate.cos_coefficient: 0.0
@@ -139,7 +142,7 @@
     f3.value: 0.00496
     accelerator_ki: true
     accelerator_kf: true
-    integration: euler_backward
+    integration: euler_forward
     effort_limit: 0.0
     inertia_estimate.constant: 0.0
     inertia_estimate.cos_coefficient: 0.0
@@ -165,7 +168,7 @@
     f3.value: 0.000287
     accelerator_ki: true
     accelerator_kf: true
-    integration: euler_backward
+    integration: euler_forward
     effort_limit: 0.0
     inertia_estimate.constant: 0.0
     inertia_estimate.cos_coefficient: 0.0
@@ -191,7 +194,7 @@
     f3.value: 0.000303
     accelerator_ki: true
     accelerator_kf: true
-    integration: euler_backward
+    integration: euler_forward
     effort_limit: 0.0
     inertia_estimate.constant: 0.0
     inertia_estimate.cos_coefficient: 0.0
@@ -217,7 +220,7 @@
     f3.value: 0.00029
     accelerator_ki: true
     accelerator_kf: true
-    integration: euler_backward
+    integration: euler_forward
     effort_limit: 0.0
     inertia_estimate.constant: 0.0
     inertia_estimate.cos_coefficient: 0.0

@@ -20,6 +20,9 @@
     control_period: 0.001
     plant_substeps: 4
     duration: 5.0
+    miss_rate: 0.0
+    miss_seed: 0
+    miss_burst: 0.0
     payload_kg: 10.0
     gravity_scale: 1.0
     effort_limits:
@@ -85,7 +88,7 @@
     f3.value: 0.00383
     accelerator_ki: true
     accelerator_kf: true
-    integration: euler_backward
+    integration: euler_forward
     effort_limit: 0.0
     inertia_estimate.constant: 0.0
     inertia_estimate.cos_coefficient: 0.0
@@ -111,7 +114,7 @@
     f3.value: 0.0204
     accelerator_ki: true
     accelerator_kf: true
-    integration: euler_backward
+    integration: euler_forward
     effort_limit: 0.0
     inertia_estimate.constant: 0.0
     inertia_estimate.cos_coefficient: 0.0
@@ -137,7 +140,7 @@
     f3.value: 0.00496
     accelerator_ki: true
     accelerator_kf: true
-    integration: euler_backward
+    integration: euler_forward
     effort_limit: 0.0
     inertia_estimate.constant: 0.0
     inertia_estimate.cos_coefficient: 0.0
@@ -163,7 +166,7 @@
     f3.value: 0.000287
     accelerator_ki: true
     accelerator_kf: true
-    integration: euler_backward
+    integration: euler_forward
     effort_limit: 0.0
     inertia_estimate.constant: 0.0
     inertia_estimate.cos_coefficient: 0.0
@@ -189,7 +192,7 @@
     f3.value: 0.000303
     accelerator_ki: true
     accelerator_kf: true
-    integration: euler_backward
+    integration: euler_forward
     effort_limit: 0.0
     inertia_estimate.constant: 0.0
     inertia_estimate.cos_coefficient: 0.0
@@ -215,7 +218,7 @@
     f3.value: 0.00029
     accelerator_ki: true
     accelerator_kf: true
-    integration: euler_backward
+    integration: euler_forward
     effort_limit: 0.0
     inertia_estimate.constant: 0.0
     inertia_estimate.cos_coefficient: 0.0

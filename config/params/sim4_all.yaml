@@ -23,6 +23,9 @@
     control_period: 0.001
     plant_substeps: 4
     duration: 3.0
+    miss_rate: 0.0
+    miss_seed: 0
+    miss_burst: 0.0
     payload_kg: 10.0
     gravity_scale: 1.0
     effort_limits:

@@ -149,3 +149,32 @@ def test_start_up_objects_are_frozen_out_of_the_collector():
     finally:
         gc.unfreeze()
     assert any(built_at_start_up[0] is obj for obj in gc.get_objects())
+
+
+def test_realtime_injected_misses_hold_the_torque_and_are_counted_apart(context, executor):
+    """Seeded misses in realtime: at each step the miss model draws late, the plant
+    applies the previous period's torque whatever effort arrived, and counts it under
+    ``injected_misses``, apart from the real ``deadline_misses``."""
+    scenario = load_scenario("sim1_p3", {"timing.duration_s": 0.5,
+                                         "timing.control_period_s": 0.005,
+                                         "timing.miss_rate": 0.3, "timing.miss_seed": 2})
+    nodes = scenario_nodes(scenario, context, {PLANT_NODE: {"timing_mode": "realtime"}},
+                           extra_readers=1)
+    collector = RunCollector(scenario.joint_names, scenario.timing.control_period_ns,
+                             context=context)
+    for node in (*nodes.values(), collector):
+        executor.add_node(node)
+    executor.spin_until_future_complete(collector.done, timeout_sec=60.0)
+    assert collector.done.done(), "the run did not finish in time"
+    counters = nodes[PLANT_NODE].diagnostics.counters
+    model = scenario.timing.miss_model()
+    late = np.array([model.late() for _ in range(counters["steps"])])
+    assert counters["injected_misses"] == int(late.sum()) > 0
+    online = result_from_record(collector.record, scenario)
+    held = np.vstack([np.zeros((1, 2)), online.applied_effort[:-1]])
+    np.testing.assert_array_equal(online.applied_effort[late], held[late])
+    # The real misses are the timer's: counted whether or not the step was drawn late,
+    # with the runs they come in (misses / runs is their mean burst length).
+    misses, runs = counters["deadline_misses"], counters["deadline_miss_runs"]
+    assert 0 <= runs <= misses <= counters["steps"]
+    assert (runs == 0) == (misses == 0)
