@@ -6,10 +6,13 @@ Subcommands::
     adaptive-joint-compare sweep [--reduced] [--workers N] [--out DIR] [--update-doc FILE]
     adaptive-joint-compare tune-pid [--scenarios ...] [--frequencies ...]
     adaptive-joint-compare improved [--update-doc FILE]
+    adaptive-joint-compare misses [--reduced] [--workers N] [--out DIR] [--update-doc FILE]
 
 ``compare`` writes ``comparison.json``, ``comparison.md`` and one overlay figure
 ``cmp_<scenario>.png`` per scenario (error and effort per joint, every controller);
-``sweep`` writes ``sweeps.json``, ``sweeps.md`` and ``cmp_sweep_<sweep>.png``.
+``sweep`` writes ``sweeps.json``, ``sweeps.md`` and ``cmp_sweep_<sweep>.png``;
+``misses`` (the deadline-miss study, ``tools/miss_study.py``) writes ``misses.json``,
+``misses.md`` and ``cmp_misses.png``.
 ``--update-doc`` replaces the generated block of a markdown file (docs/comparison.md)
 between ``<!-- BEGIN GENERATED <name> -->`` and ``<!-- END GENERATED <name> -->``.
 """
@@ -28,11 +31,12 @@ import matplotlib
 matplotlib.use("Agg")  # files only, never a display: must precede pyplot
 
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.ticker import NullLocator  # noqa: E402
 
 from adaptive_joint_ctrl.core import gain_scaling  # noqa: E402
 from adaptive_joint_ctrl.core.scenario import load_scenario  # noqa: E402
 from adaptive_joint_ctrl.output.plotting import plot_overlay  # noqa: E402
-from adaptive_joint_ctrl.tools import sweeps  # noqa: E402
+from adaptive_joint_ctrl.tools import miss_study, sweeps  # noqa: E402
 
 DPI = 110
 
@@ -235,6 +239,86 @@ def run_sweeps(grid: sweeps.Grid, specs: Sequence[sweeps.ControllerSpec], out: P
     return text
 
 
+def plot_misses(cases: Sequence[sweeps.CaseResult], grid: miss_study.MissGrid,
+                controllers: Sequence[str], path: Path) -> Path:
+    """Worst max |e| over the seeds (mrad, log) against the miss rate, one panel per
+    scenario; solid: independent misses, dashed: bursts; a cross near the top edge at a
+    rate where some seed diverged. The run without misses is drawn at "0"."""
+    columns = min(5, len(grid.scenarios))
+    rows = math.ceil(len(grid.scenarios) / columns)
+    fig, axes = plt.subplots(rows, columns, figsize=(3.6 * columns, 3.2 * rows),
+                             squeeze=False, layout="constrained")
+    left = min(grid.rates) / 2
+    for ax, scenario in zip(axes.flat, grid.scenarios):
+        for k, name in enumerate(controllers):
+            for b, burst in enumerate(grid.bursts):
+                item = miss_study.survival(cases, scenario, name,
+                                           miss_study.burst_label(burst))
+                if item is None or not item.clean_stable:
+                    continue
+                clean = [c.max_error_rad for c in cases if c.point.sweep == miss_study.SWEEP
+                         and c.point.scenario == scenario and c.controller == name
+                         and c.point.value == 0.0][:1]
+                rates = [left] + sorted(item.by_rate)
+                worst = clean + [item.by_rate[r][2] for r in rates[1:]]
+                style = "-" if burst is None else "--"
+                ax.plot(rates, [w * 1e3 if math.isfinite(w) else math.nan for w in worst],
+                        style, marker="o", markersize=2.5, color=f"C{k}",
+                        label=name if b == 0 else None)
+                failed = [r for r in rates[1:] if item.by_rate[r][1]]
+                if failed:
+                    ax.plot(failed, [0.97 - 0.04 * (k * len(grid.bursts) + b)] * len(failed),
+                            "x", color=f"C{k}", transform=ax.get_xaxis_transform(),
+                            clip_on=False)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xticks([left, *grid.rates], ["0", *(f"{r:g}" for r in grid.rates)],
+                      fontsize=7)
+        ax.xaxis.set_minor_locator(NullLocator())
+        ax.set_title(scenario, fontsize=9)
+        ax.set_xlabel("miss rate", fontsize=8)
+        ax.set_ylabel("worst max |e| [mrad]", fontsize=8)
+        ax.grid(True, which="both", linewidth=0.3)
+    for ax in list(axes.flat)[len(grid.scenarios):]:
+        ax.set_visible(False)
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=len(controllers),
+               fontsize=8)
+    fig.suptitle("Seeded deadline misses: solid independent, dashed bursts of "
+                 + ", ".join(f"{b:g}" for b in grid.bursts if b is not None)
+                 + " periods; x: a seed diverged", fontsize=10)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=DPI, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def run_misses(grid: miss_study.MissGrid, specs: Sequence[sweeps.ControllerSpec], out: Path,
+               figures: Path, workers: int, from_json: Path | None = None) -> str:
+    """Run (or, ``from_json``, reload) the deadline-miss study; write JSON, table and
+    figure; return the markdown."""
+    out.mkdir(parents=True, exist_ok=True)
+    study = miss_study.study_controllers(specs)
+    if from_json is not None:
+        rows = json.loads(from_json.read_text(encoding="utf-8"))
+        cases = [sweeps.case_from_dict(row) for row in rows]
+    else:
+        print(f"misses: {len(miss_study.ladders(grid, study))} ladders", flush=True)
+        cases = miss_study.run_study(grid, study, workers, _progress)
+    (out / "misses.json").write_text(json.dumps([c.as_dict() for c in cases], indent=1),
+                                     encoding="utf-8")
+    controllers = [s.name for s in study]
+    figure = plot_misses(cases, grid, controllers, figures / "cmp_misses.png")
+    text = ("Cells: the largest miss rate at which every one of the "
+            f"{len(grid.seeds)} seeds ran to the end, at every rate of the grid up to it "
+            f"({', '.join(f'{r:g}' for r in grid.rates)}); in brackets the seeds that "
+            "diverged at the next rate; `div at 0`: diverges without misses.\n\n"
+            + miss_study.survival_table(cases, grid, controllers)
+            + f"\n\n![misses](figures/{figure.name})\n")
+    (out / "misses.md").write_text(text, encoding="utf-8")
+    return text
+
+
 def pid_tuning_table(scenarios: Sequence[str], frequencies: Sequence[float]) -> str:
     """The PID tuning grid of docs/comparison.md: pole placement ``(s + w)^3`` on each
     joint's inertia at the first scenario's start pose (``gain_scaling.pid_gains``; on the
@@ -336,6 +420,13 @@ def build_parser() -> argparse.ArgumentParser:
                               "with the thesis law")
     improved.add_argument("--update-doc", type=Path, default=None,
                           help="markdown file whose block 'improved' to replace")
+    misses = sub.add_parser("misses", parents=[common], help="the deadline-miss "
+                            "robustness study")
+    misses.add_argument("--reduced", action="store_true", help="the small CI grid")
+    misses.add_argument("--from-json", type=Path, default=None,
+                        help="redraw from a previous misses.json")
+    misses.add_argument("--workers", type=int, default=1,
+                        help=f"worker processes, at most {sweeps.MAX_WORKERS}")
     return parser
 
 
@@ -361,11 +452,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         scenarios = args.scenarios or sweeps.thesis_scenarios()
         text = run_compare(scenarios, specs, args.out, figures)
         _update_doc(args.update_doc, args.block, text)
+    elif not 1 <= args.workers <= sweeps.MAX_WORKERS:
+        print(f"adaptive-joint-compare: --workers must be 1..{sweeps.MAX_WORKERS}",
+              file=sys.stderr)
+        return 2
+    elif args.command == "misses":
+        grid = miss_study.reduced_miss_grid() if args.reduced else miss_study.full_miss_grid()
+        text = run_misses(grid, specs, args.out, figures, args.workers, args.from_json)
+        _update_doc(args.update_doc, "reduced-misses" if args.reduced else "misses", text)
     else:
-        if not 1 <= args.workers <= sweeps.MAX_WORKERS:
-            print(f"adaptive-joint-compare: --workers must be 1..{sweeps.MAX_WORKERS}",
-                  file=sys.stderr)
-            return 2
         grid = sweeps.reduced_grid() if args.reduced else sweeps.full_grid()
         text = run_sweeps(grid, specs, args.out, figures, args.workers, args.from_json,
                           args.only)
