@@ -84,3 +84,19 @@ def test_cli_runs_the_reduced_study(tmp_path: Path):
                              str(out / "misses.json")]) == 0
     assert (out / "misses.md").read_text() == before
     assert math.isfinite(json.loads((out / "misses.json").read_text())[0]["value"])
+
+
+def test_ladders_with_the_same_runs_are_run_once():
+    """sim1_p1, sim2_p1 and ch5_est_p1 differ only in their controller section: for a
+    controller with its own gains they are one ladder; for the thesis law three."""
+    specs = miss_study.study_controllers(sweeps.load_controller_specs())
+    by_name = {s.name: s for s in specs}
+    keys = {name: {miss_study._runs_key(miss_study.Ladder(scenario, by_name[name], None,
+                                                          (0.1,), (0,)))
+                   for scenario in ("sim1_p1", "sim2_p1", "ch5_est_p1")}
+            for name in ("computed_torque", "pid", "thesis", "improved")}
+    assert len(keys["computed_torque"]) == len(keys["pid"]) == 1
+    assert len(keys["thesis"]) == len(keys["improved"]) == 3
+    other = miss_study._runs_key(miss_study.Ladder("sim4_all", by_name["pid"], None, (0.1,),
+                                                   (0,)))
+    assert other not in keys["pid"]

@@ -281,9 +281,14 @@ def plot_misses(cases: Sequence[sweeps.CaseResult], grid: miss_study.MissGrid,
         ax.grid(True, which="both", linewidth=0.3)
     for ax in list(axes.flat)[len(grid.scenarios):]:
         ax.set_visible(False)
-    handles, labels = axes[0, 0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside lower center", ncol=len(controllers),
-               fontsize=8)
+    # From every panel: a controller that diverges without misses is missing from some.
+    legend = {}
+    for ax in axes.flat:
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            legend.setdefault(label, handle)
+    legend = {name: legend[name] for name in controllers if name in legend}
+    fig.legend(list(legend.values()), list(legend), loc="outside lower center",
+               ncol=len(controllers), fontsize=8)
     fig.suptitle("Seeded deadline misses: solid independent, dashed bursts of "
                  + ", ".join(f"{b:g}" for b in grid.bursts if b is not None)
                  + " periods; x: a seed diverged", fontsize=10)

@@ -9,18 +9,24 @@ grid; the study reports the largest such rate per burst length.
 
 A ladder (one scenario, controller and burst length) climbs the rates and stops after the
 first rate at which some seed diverges: that rate's seeds all run, so its diverged
-fraction is known, and the rates above it are not run. Ladders go to worker processes.
+fraction is known, and the rates above it are not run. Ladders go to worker processes;
+a ladder whose runs are those of another (a controller that does not take the scenario's
+gains, on scenarios that differ only in their controller section, such as sim1_p1,
+sim2_p1 and ch5_est_p1) is run once and its rows copied.
 Results are ``sweeps.CaseResult`` rows (sweep ``"misses"``, the rate as the value, the
 burst as the label).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import math
 import multiprocessing
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
+from adaptive_joint_ctrl.core.scenario import load_scenario
 from adaptive_joint_ctrl.tools import sweeps
 
 SWEEP = "misses"
@@ -47,7 +53,7 @@ class MissGrid:
 def full_miss_grid() -> MissGrid:
     """The grid of docs/comparison.md: every thesis scenario, 20 seeds."""
     return MissGrid(scenarios=tuple(sweeps.thesis_scenarios()),
-                    rates=(0.01, 0.02, 0.05, 0.1, 0.2, 0.3, 0.5),
+                    rates=(0.002, 0.01, 0.05, 0.1, 0.2, 0.3, 0.5),
                     bursts=(None, 10.0), seeds=tuple(range(20)))
 
 
@@ -114,26 +120,60 @@ def ladders(grid: MissGrid, specs: Sequence[sweeps.ControllerSpec]) -> list[Ladd
             for name in grid.scenarios for spec in specs for burst in grid.bursts]
 
 
+def _runs_key(ladder: Ladder) -> str:
+    """Equal for ladders whose runs are the same: the scenario without its name, prose
+    and controller section, for a controller that brings its own gains."""
+    if ladder.spec.from_scenario:
+        physics = ladder.scenario
+    else:
+        raw = dict(load_scenario(ladder.scenario).raw)
+        for key in ("name", "description", "thesis_figure", "expect_divergence",
+                    "controller"):
+            raw.pop(key, None)
+        physics = json.dumps(raw, sort_keys=True)
+    return json.dumps([physics, ladder.spec.name, ladder.burst])
+
+
+def _renamed(cases: Sequence[sweeps.CaseResult], scenario: str) -> list[sweeps.CaseResult]:
+    return [dataclasses.replace(c, point=dataclasses.replace(c.point, scenario=scenario))
+            for c in cases]
+
+
 def run_study(grid: MissGrid, specs: Sequence[sweeps.ControllerSpec], workers: int = 1,
               progress: Callable[[int, int], None] | None = None
               ) -> list[sweeps.CaseResult]:
-    """Every ladder of ``grid`` for ``specs``, in ``min(workers, MAX_WORKERS)`` processes."""
-    tasks = ladders(grid, specs)
+    """Every ladder of ``grid`` for ``specs``, in ``min(workers, MAX_WORKERS)`` processes;
+    each set of ladders with the same runs is run once."""
+    every = ladders(grid, specs)
+    keys = [_runs_key(ladder) for ladder in every]
+    first: dict[str, Ladder] = {}
+    for key, ladder in zip(keys, every):
+        first.setdefault(key, ladder)
+    tasks = list(first.values())
     workers = max(1, min(int(workers), sweeps.MAX_WORKERS))
-    results: list[sweeps.CaseResult] = []
-    if workers == 1:
-        outcomes = map(climb, tasks)
-        for k, cases in enumerate(outcomes):
-            results += cases
+    done: dict[str, list[sweeps.CaseResult]] = {}
+    with (multiprocessing.get_context("spawn").Pool(workers) if workers > 1
+          else _Serial()) as pool:
+        for k, (key, cases) in enumerate(zip(first, pool.imap(climb, tasks))):
+            done[key] = cases
             if progress is not None:
                 progress(k + 1, len(tasks))
-        return results
-    with multiprocessing.get_context("spawn").Pool(workers) as pool:
-        for k, cases in enumerate(pool.imap(climb, tasks)):
-            results += cases
-            if progress is not None:
-                progress(k + 1, len(tasks))
-    return results
+    return [case for key, ladder in zip(keys, every)
+            for case in _renamed(done[key], ladder.scenario)]
+
+
+class _Serial:
+    """``Pool``'s ``imap`` in this process, for one worker."""
+
+    def __enter__(self) -> _Serial:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        return None
+
+    @staticmethod
+    def imap(function: Callable, items: Sequence) -> map:
+        return map(function, items)
 
 
 @dataclass

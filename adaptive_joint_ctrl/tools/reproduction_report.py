@@ -280,7 +280,7 @@ def _rule_overrides(rule: str) -> dict[str, str]:
 
 
 def rule_cases() -> list[Case]:
-    """ch5_est_p1 and sim2_p1 under each integration rule; ch5_est_p1's edge under the
+    """ch5_est_p1, sim1_p1 and sim2_p1 under each integration rule; ch5_est_p1's edge under the
     default rule (a longer period, a micro-torque); and the default with each ``f3``
     raised by ``C3 dt``, which is what the backward rule's own-sample increment adds."""
     cases = []
@@ -305,6 +305,8 @@ def rule_cases() -> list[Case]:
             params["f3"]["value"] + params["c3"] * dt, 12)
     cases.append(run_case("ch5_est_p1", retuned,
                           "ch5_est_p1 @ 1 ms, euler_forward, f3 raised by C3 dt"))
+    for rule in RULES:
+        cases.append(run_case("sim1_p1", _rule_overrides(rule), f"sim1_p1 @ 1 ms, {rule}"))
     for period, substeps in ((0.001, 4), (0.00005, 1)):
         for rule in RULES:
             overrides = {"timing.control_period_s": period, "timing.plant_substeps": substeps,
