@@ -24,6 +24,7 @@ from adaptive_joint_ctrl.core.computed_torque import computed_torque_specs
 from adaptive_joint_ctrl.core.controllers import law_types
 from adaptive_joint_ctrl.core.law import inertia_parameter_specs
 from adaptive_joint_ctrl.core.params import ParameterSpec
+from plant_sim.misses import MAX_MISS_SEED
 from plant_sim.model import Puma560Params
 from plant_sim.models import DEFAULT_MODEL, MODEL_KINDS
 
@@ -225,11 +226,12 @@ def timing_schema() -> dict[str, Any]:
         "duration_s": _number("length of the run, s (at least one control period)",
                               exclusiveMinimum=0.0),
         "miss_rate": _number("realtime deadline misses to inject, a fraction of the "
-                             "steps", minimum=0.0, maximum=1.0, default=0.0),
-        "miss_seed": {"type": "integer", "minimum": 0, "default": 0,
-                      "description": "seed of the injected misses"},
-        "miss_burst": _number("mean length of a burst of injected misses, periods",
-                              minimum=1.0, default=1.0),
+                             "steps (plant_sim/misses.py)", minimum=0.0, maximum=1.0,
+                             default=0.0),
+        "miss_seed": {"type": "integer", "minimum": 0, "maximum": MAX_MISS_SEED,
+                      "default": 0, "description": "seed of the injected misses"},
+        "miss_burst": _number("mean length of a run of injected misses, periods; absent: "
+                              "independent draws", minimum=1.0),
     }, "control period, integration and run length", ("control_period_s", "duration_s"))
 
 

@@ -20,8 +20,8 @@ from adaptive_joint_ctrl.bringup.run import BringUp
 from adaptive_joint_ctrl.bringup.supervision import executable
 from adaptive_joint_ctrl.core.scenario import load_scenario
 from adaptive_joint_ctrl.core.simulation import ClosedLoop, simulate
-from adaptive_joint_ctrl.interface.parameters import PLANT_NODE, controller_node_name
-from adaptive_joint_ctrl.interface.params_files import scenario_params
+from adaptive_joint_ctrl.interface.params_files import node_values
+from adaptive_joint_ctrl.interface.topics import PLANT_NODE, controller_node_name
 from adaptive_joint_ctrl.nodes.bag_replay import BagPlayer, load_recording
 from adaptive_joint_ctrl.nodes.joint_controller import JointControllerNode
 from adaptive_joint_ctrl.output.run_files import write_run_outputs
@@ -88,7 +88,7 @@ def test_separate_processes_and_the_bag_replay_give_the_same_run(domain_id, tmp_
     bag = tmp_path / "run" / "bag"
     joint = "shoulder"
     name = controller_node_name(joint)
-    params = scenario_params(scenario)[name]["ros__parameters"]
+    params = node_values(scenario)[name]
     controller = JointControllerNode(name, context=context, parameter_overrides=[
         Parameter(k, value=v) for k, v in params.items()])
     recording = load_recording(bag, [f"/{joint}/joint_state", f"/{joint}/reference"])
