@@ -23,7 +23,11 @@ from adaptive_joint_ctrl.output.run_files import write_run_outputs
 from adaptive_joint_ctrl.tools.bag_analyze import analyze
 
 BAG = Path(__file__).resolve().parent / "fixtures" / "bag_before_issue15"
-SCENARIO = load_scenario("sim1_p1", {"timing.duration_s": 0.05})
+# Recorded when backward Euler was the thesis law's default integration rule: the offline
+# run and today's controller take the rule the bag's run had.
+SCENARIO = load_scenario("sim1_p1", {"timing.duration_s": 0.05, **{
+    f"controller.joints.{joint}.integration": "euler_backward"
+    for joint in ("shoulder", "elbow")}})
 
 
 def test_the_old_names_are_found():

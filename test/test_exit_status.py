@@ -92,7 +92,7 @@ def test_statuses_combine_and_signals_add_128():
 def test_adaptive_joint_sim_exits_5_on_an_unexpected_divergence(tmp_path, capsys):
     coarse = ["--set", "timing.control_period_s=0.01", "--set", "timing.duration_s=0.5"]
     assert sim_main(["sim1_p1", "--out", str(tmp_path / "a"), *coarse]) == ExitStatus.DIVERGED
-    assert "DIVERGED at 0.07 s" in capsys.readouterr().out
+    assert "DIVERGED at 0.08 s" in capsys.readouterr().out  # at 0.07 s on backward Euler
     short = ["--set", "timing.duration_s=0.1"]
     assert sim_main(["ch5_const_p05", "--out", str(tmp_path / "b"), *short]) == 0
 

@@ -252,7 +252,7 @@ def test_an_unexpected_divergence_exits_5(domain_id, tmp_path: Path):
                            "--out", str(tmp_path / "out")], capture_output=True, text=True,
                           timeout=120)
     assert done.returncode == ExitStatus.DIVERGED, done.stdout + done.stderr
-    assert "run: FAILED (exit status 5 DIVERGED): DIVERGED at 0.07 s" in done.stdout
+    assert "run: FAILED (exit status 5 DIVERGED): DIVERGED at 0.08 s" in done.stdout
     assert (tmp_path / "out" / "metrics.json").exists()
 
 
