@@ -48,7 +48,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
 from typing import Any
 
-from adaptive_joint_ctrl.core.law import JointSample, LawOutput, clamp
+from adaptive_joint_ctrl.core.law import JointSample, LawOutput, LawStep, clamp
 from adaptive_joint_ctrl.core.params import ParameterSpec, flatten_params
 
 ANTIWINDUP_STRATEGIES = ("none", "conditional_integration", "back_calculation")
@@ -135,7 +135,8 @@ class PidJointLaw:
         """Zero the integral term."""
         self.integral_term = 0.0
 
-    def compute(self, sample: JointSample, dt: float) -> LawOutput:
+    def propose(self, sample: JointSample, dt: float) -> LawStep:
+        """The step ``compute`` would take; its state is ``(integral_term,)``."""
         cfg = self.config
         e = sample.ref_position - sample.position
         edot = sample.ref_velocity - sample.velocity
@@ -150,8 +151,15 @@ class PidJointLaw:
             increment = 0.0
         output = LawOutput(effort, e, self.integral_term, cfg.p, cfg.d, cfg.ff_acceleration,
                            saturated)
-        self.integral_term += dt * increment
-        return output
+        return LawStep(output, (self.integral_term + dt * increment,))
+
+    def commit(self, step: LawStep) -> None:
+        self.integral_term = step.state[0]
+
+    def compute(self, sample: JointSample, dt: float) -> LawOutput:
+        step = self.propose(sample, dt)
+        self.commit(step)
+        return step.output
 
 
 @dataclass(frozen=True)
@@ -230,26 +238,36 @@ class SerajiJointLaw:
         self._integrals = (0.0,) * 6
         self.feedforward_gains = (self.config.c_0, self.config.b_0, self.config.a_0)
 
-    def compute(self, sample: JointSample, dt: float) -> LawOutput:
+    def propose(self, sample: JointSample, dt: float) -> LawStep:
+        """The step ``compute`` would take; its state is the six integrals and the
+        feedforward gains ``(c, b, a)``."""
         cfg = self.config
         e = sample.ref_position - sample.position
         edot = sample.ref_velocity - sample.velocity
         r = cfg.w_p * e + cfg.w_v * edot
         signals = (1.0, e, edot, sample.ref_position, sample.ref_velocity,
                    sample.ref_acceleration)
-        self._integrals = tuple(i + dt * r * s for i, s in zip(self._integrals, signals))
+        integrals = tuple(i + dt * r * s for i, s in zip(self._integrals, signals))
         initial = (cfg.f_0, cfg.k_p_0, cfg.k_v_0, cfg.c_0, cfg.b_0, cfg.a_0)
         integral_rates = (cfg.delta_1, cfg.alpha_1, cfg.beta_1, cfg.nu_1, cfg.gamma_1,
                           cfg.lambda_1)
         proportional_rates = (cfg.delta_2, cfg.alpha_2, cfg.beta_2, cfg.nu_2, cfg.gamma_2,
                               cfg.lambda_2)
         f, k_p, k_v, c, b, a = (g0 + q1 * i + q2 * r * s for g0, q1, q2, i, s in zip(
-            initial, integral_rates, proportional_rates, self._integrals, signals))
-        self.feedforward_gains = (c, b, a)
+            initial, integral_rates, proportional_rates, integrals, signals))
         unclamped = (f + k_p * e + k_v * edot + c * sample.ref_position
                      + b * sample.ref_velocity + a * sample.ref_acceleration)
         effort, saturated = clamp(unclamped, _limit_or_none(cfg.effort_limit))
-        return LawOutput(effort, r, f, k_p, k_v, a, saturated)
+        return LawStep(LawOutput(effort, r, f, k_p, k_v, a, saturated), (*integrals, c, b, a))
+
+    def commit(self, step: LawStep) -> None:
+        self._integrals = step.state[:6]
+        self.feedforward_gains = step.state[6:]
+
+    def compute(self, sample: JointSample, dt: float) -> LawOutput:
+        step = self.propose(sample, dt)
+        self.commit(step)
+        return step.output
 
 
 _DESCRIPTIONS = {

@@ -55,6 +55,7 @@ from adaptive_joint_ctrl.core.law import (
     AdaptiveLawConfig,
     JointSample,
     LawOutput,
+    LawStep,
     adaptive_config_from_params,
     adaptive_specs,
     clamp,
@@ -149,9 +150,9 @@ class ImprovedAdaptiveJointLaw:
         return tuple(decay * i + d for i, d in zip(self._integrals, increments))
 
     def _proportional_weights(self, r: float, e: float, edot: float, acc_ref: float,
-                              inertia: float) -> tuple[float, float, float, float]:
-        """``m f_i`` of each gain after normalisation; total ``G`` recorded in
-        ``self.normalisation`` as the factor used."""
+                              inertia: float) -> tuple[float, float, float, float, float]:
+        """``m f_i`` of each gain after normalisation, and the normalisation factor
+        ``1 / (1 + G / G_max)``."""
         cfg = self.config
         w0 = inertia * cfg.k0 * abs(r) if cfg.accelerator_ki else 0.0
         w1 = inertia * cfg.f1(r)
@@ -160,8 +161,7 @@ class ImprovedAdaptiveJointLaw:
         gain = w0 + w1 * e * e + w2 * edot * edot + w3 * acc_ref * acc_ref
         ceiling = self.improvement.gain_ceiling
         factor = 1.0 / (1.0 + gain / ceiling) if ceiling > 0.0 else 1.0
-        self.normalisation = factor
-        return w0 * factor, w1 * factor, w2 * factor, w3 * factor
+        return w0 * factor, w1 * factor, w2 * factor, w3 * factor, factor
 
     def _normalised_integrands(self, mr: float, e: float, edot: float, acc_ref: float,
                                inertia: float) -> tuple[float, float, float, float]:
@@ -177,32 +177,53 @@ class ImprovedAdaptiveJointLaw:
         factor = 1.0 / (1.0 + rate / ceiling)
         return tuple(g * factor for g in integrands)  # type: ignore[return-value]
 
-    def update(self, e: float, edot: float, acc_ref: float, dt: float,
-               inertia: float = 1.0) -> LawOutput:
-        """One control step; arguments as ``AdaptiveJointLaw.update`` (rad, rad/s,
-        rad/s^2, s, kg m^2)."""
+    def propose_update(self, e: float, edot: float, acc_ref: float, dt: float,
+                       inertia: float = 1.0) -> LawStep:
+        """The step ``update`` would take, the state left as it is; ``commit`` takes it.
+        Its state: the four integrals, the four last integrands, the normalisation."""
         cfg = self.config
         r = cfg.p2 * e + cfg.p3 * edot
         mr = inertia * r
         integrands = self._normalised_integrands(mr, e, edot, acc_ref, inertia)
         new = self._advanced(integrands, dt)
         used = self._integrals if cfg.integration == "euler_forward" else new
-        w0, w1, w2, w3 = self._proportional_weights(r, e, edot, acc_ref, inertia)
+        w0, w1, w2, w3, factor = self._proportional_weights(r, e, edot, acc_ref, inertia)
         k_i = cfg.c0 * used[0] + w0 * r
         k_p = cfg.c1 * used[1] + w1 * r * e
         k_d = cfg.c2 * used[2] + w2 * r * edot
         k_f = cfg.c3 * used[3] + w3 * r * acc_ref
         effort, saturated = clamp(k_i + k_p * e + k_d * edot + k_f * acc_ref, cfg.effort_limit)
-        if not (saturated and self.improvement.freeze_when_saturated):
-            self._integrals = new
-            self._last_integrands = integrands
-        return LawOutput(effort, r, k_i, k_p, k_d, k_f, saturated)
+        if saturated and self.improvement.freeze_when_saturated:
+            new, integrands = self._integrals, self._last_integrands
+        return LawStep(LawOutput(effort, r, k_i, k_p, k_d, k_f, saturated),
+                       (*new, *integrands, factor))
+
+    def commit(self, step: LawStep) -> None:
+        """Adopt the state of a proposed step."""
+        state = step.state
+        self._integrals = state[:4]
+        self._last_integrands = state[4:8]
+        self.normalisation = state[8]
+
+    def update(self, e: float, edot: float, acc_ref: float, dt: float,
+               inertia: float = 1.0) -> LawOutput:
+        """One control step; arguments as ``AdaptiveJointLaw.update`` (rad, rad/s,
+        rad/s^2, s, kg m^2)."""
+        step = self.propose_update(e, edot, acc_ref, dt, inertia)
+        self.commit(step)
+        return step.output
+
+    def propose(self, sample: JointSample, dt: float) -> LawStep:
+        """``propose_update`` from a ``JointSample``."""
+        return self.propose_update(sample.ref_position - sample.position,
+                                   sample.ref_velocity - sample.velocity,
+                                   sample.ref_acceleration, dt, sample.inertia)
 
     def compute(self, sample: JointSample, dt: float) -> LawOutput:
         """``update`` from a ``JointSample``: the ``JointLaw`` interface."""
-        return self.update(sample.ref_position - sample.position,
-                           sample.ref_velocity - sample.velocity,
-                           sample.ref_acceleration, dt, sample.inertia)
+        step = self.propose(sample, dt)
+        self.commit(step)
+        return step.output
 
 
 IMPROVEMENT_KEYS = ("gain_ceiling", "rate_ceiling", "leakage", "freeze_when_saturated")

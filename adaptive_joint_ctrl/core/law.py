@@ -151,6 +151,14 @@ class JointSample(NamedTuple):
     inertia: float = 1.0
 
 
+class LawStep(NamedTuple):
+    """A proposed step (``propose``): its output, and the law's whole state after it as
+    a flat tuple of floats, which ``commit`` adopts (core/guard.py checks it first)."""
+
+    output: LawOutput
+    state: tuple[float, ...]
+
+
 class JointLaw(Protocol):
     """A per-joint control law: the thesis law or a drop-in baseline."""
 
@@ -159,6 +167,12 @@ class JointLaw(Protocol):
 
     def reset(self) -> None:
         """Return to the initial state (zero adaptation)."""
+
+    def propose(self, sample: JointSample, dt: float) -> LawStep:
+        """The step ``compute`` would take, without taking it."""
+
+    def commit(self, step: LawStep) -> None:
+        """Adopt the state of a proposed step."""
 
 
 def clamp(value: float, limit: float | None) -> tuple[float, bool]:
@@ -191,25 +205,46 @@ class AdaptiveJointLaw:
         """``(int m r, int m r e, int m r edot, int m r a_r)`` in their SI units."""
         return self._integrals
 
-    def _advance(self, integrands: tuple[float, float, float, float], dt: float
-                 ) -> tuple[float, float, float, float]:
-        """Update the integrals; return the values the gains use at this step."""
+    def _advanced(self, integrands: tuple[float, float, float, float], dt: float
+                  ) -> tuple[float, float, float, float]:
+        """The integrals after this step's integrands."""
         # Written out for the four integrals: this runs per joint at 1 kHz, and the
         # generic zip/generator form cost more than the arithmetic.
-        old = self._integrals
-        i0, i1, i2, i3 = old
+        i0, i1, i2, i3 = self._integrals
         g0, g1, g2, g3 = integrands
-        rule = self.config.integration
-        if rule == "trapezoidal":
+        if self.config.integration == "trapezoidal":
             p0, p1, p2, p3 = self._last_integrands
             half_dt = 0.5 * dt
-            new = (i0 + half_dt * (g0 + p0), i1 + half_dt * (g1 + p1),
-                   i2 + half_dt * (g2 + p2), i3 + half_dt * (g3 + p3))
-        else:
-            new = (i0 + dt * g0, i1 + dt * g1, i2 + dt * g2, i3 + dt * g3)
-        self._integrals = new
-        self._last_integrands = integrands
-        return old if rule == "euler_forward" else new
+            return (i0 + half_dt * (g0 + p0), i1 + half_dt * (g1 + p1),
+                    i2 + half_dt * (g2 + p2), i3 + half_dt * (g3 + p3))
+        return (i0 + dt * g0, i1 + dt * g1, i2 + dt * g2, i3 + dt * g3)
+
+    def propose_update(self, e: float, edot: float, acc_ref: float, dt: float,
+                       inertia: float = 1.0) -> LawStep:
+        """The step ``update`` would take, the integrals left as they are; ``commit``
+        takes it. Arguments as ``update``."""
+        cfg = self.config
+        r = cfg.p2 * e + cfg.p3 * edot
+        mr = inertia * r
+        integrands = (mr, mr * e, mr * edot, mr * acc_ref)
+        new = self._advanced(integrands, dt)
+        i0, i1, i2, i3 = self._integrals if cfg.integration == "euler_forward" else new
+        k_i = cfg.c0 * i0
+        if cfg.accelerator_ki:
+            k_i += cfg.k0 * abs(r) * mr
+        k_p = cfg.c1 * i1 + cfg.f1(r) * mr * e
+        k_d = cfg.c2 * i2 + cfg.f2(r) * mr * edot
+        k_f = cfg.c3 * i3
+        if cfg.accelerator_kf:
+            k_f += cfg.f3(r) * mr * acc_ref
+        effort, saturated = clamp(k_i + k_p * e + k_d * edot + k_f * acc_ref, cfg.effort_limit)
+        return LawStep(LawOutput(effort, r, k_i, k_p, k_d, k_f, saturated), new + integrands)
+
+    def commit(self, step: LawStep) -> None:
+        """Adopt the integrals of a proposed step."""
+        state = step.state
+        self._integrals = state[:4]
+        self._last_integrands = state[4:]
 
     def update(self, e: float, edot: float, acc_ref: float, dt: float,
                inertia: float = 1.0) -> LawOutput:
@@ -232,26 +267,21 @@ class AdaptiveJointLaw:
         -------
         LawOutput
         """
-        cfg = self.config
-        r = cfg.p2 * e + cfg.p3 * edot
-        mr = inertia * r
-        i0, i1, i2, i3 = self._advance((mr, mr * e, mr * edot, mr * acc_ref), dt)
-        k_i = cfg.c0 * i0
-        if cfg.accelerator_ki:
-            k_i += cfg.k0 * abs(r) * mr
-        k_p = cfg.c1 * i1 + cfg.f1(r) * mr * e
-        k_d = cfg.c2 * i2 + cfg.f2(r) * mr * edot
-        k_f = cfg.c3 * i3
-        if cfg.accelerator_kf:
-            k_f += cfg.f3(r) * mr * acc_ref
-        effort, saturated = clamp(k_i + k_p * e + k_d * edot + k_f * acc_ref, cfg.effort_limit)
-        return LawOutput(effort, r, k_i, k_p, k_d, k_f, saturated)
+        step = self.propose_update(e, edot, acc_ref, dt, inertia)
+        self.commit(step)
+        return step.output
+
+    def propose(self, sample: JointSample, dt: float) -> LawStep:
+        """``propose_update`` from a ``JointSample``."""
+        return self.propose_update(sample.ref_position - sample.position,
+                                   sample.ref_velocity - sample.velocity,
+                                   sample.ref_acceleration, dt, sample.inertia)
 
     def compute(self, sample: JointSample, dt: float) -> LawOutput:
         """``update`` from a ``JointSample``: the ``JointLaw`` interface."""
-        return self.update(sample.ref_position - sample.position,
-                           sample.ref_velocity - sample.velocity,
-                           sample.ref_acceleration, dt, sample.inertia)
+        step = self.propose(sample, dt)
+        self.commit(step)
+        return step.output
 
 
 @dataclass(frozen=True)

@@ -16,10 +16,12 @@ from dataclasses import dataclass
 from builtin_interfaces.msg import Duration as DurationMsg
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from adaptive_joint_ctrl.core import guard
 from adaptive_joint_ctrl.core.law import LawOutput
 from adaptive_joint_ctrl.core.reference import ReferenceSample
 from adaptive_joint_ctrl.core.trajectory import Trajectory, TrajectoryPoint
@@ -39,10 +41,13 @@ CONTROLLER_STATE_FIELDS = ("e", "edot", "r", "k_i", "k_p", "k_d", "k_f", "effort
                            "saturated")
 
 # Counter keys of the bad inputs, shared by the nodes and /diagnostics.
-NON_FINITE = "non_finite"
 WRONG_JOINT = "wrong_joint"
 BAD_ARRAYS = "bad_arrays"
 STALE_STAMP = "stale_stamp"
+FUTURE_STAMP = "future_stamp"
+# A value beyond a plausibility bound, and a non-finite one: the guard's keys.
+NON_FINITE = guard.NON_FINITE
+IMPLAUSIBLE = guard.IMPLAUSIBLE
 
 
 class BadInput(ValueError):
@@ -78,6 +83,11 @@ def ns_to_duration(ns: int) -> DurationMsg:
 def clock_msg(ns: int) -> Clock:
     """``/clock`` at sim time ``ns``."""
     return Clock(clock=ns_to_time(ns))
+
+
+def serialized_clock_ns(data: bytes) -> int:
+    """A serialized ``rosgraph_msgs/Clock`` (as a raw subscription takes it) to ns."""
+    return time_to_ns(deserialize_message(data, Clock).clock)
 
 
 # --- joint states and efforts ------------------------------------------------------

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from adaptive_joint_ctrl.core.controllers import law_types
+from adaptive_joint_ctrl.core.guard import bounds_specs
 from adaptive_joint_ctrl.core.law import inertia_parameter_specs
 from adaptive_joint_ctrl.core.params import ParameterSpec
 from adaptive_joint_ctrl.interface.topics import MAX_RECORD_DEPTH, TELEMETRY_DEPTH
@@ -139,6 +140,20 @@ def realtime_priority_param() -> RosParam:
                     read_only=True)
 
 
+def guard_params() -> tuple[RosParam, ...]:
+    """What a controller refuses (core/guard.py, docs/reliability.md): the plausibility
+    bounds of its inputs and results, state stamps ahead of the plant's clock, and how
+    long it waits for a state before it reports the plant lost."""
+    return (
+        *(RosParam.from_spec(spec, read_only=True) for spec in bounds_specs()),
+        RosParam("max_stamp_lead", 0.1, "a state stamped more than this after the plant's "
+                 "clock (its clock topic) plus one control period is refused (future_stamp), "
+                 "s", 1e-6, 3600.0, read_only=True),
+        RosParam("state_timeout", 2.0, "an active controller without a state for this long "
+                 "reports the plant lost (WARN), s", 1e-3, 3600.0, read_only=True),
+    )
+
+
 # --- joint_controller --------------------------------------------------------------------
 
 def controller_params() -> tuple[RosParam, ...]:
@@ -156,6 +171,7 @@ def controller_params() -> tuple[RosParam, ...]:
                  "~/controller_state, and of <joint>/effort besides the plant, that must "
                  "have matched before the first answer", 0, 100, read_only=True),
         _record_depth("~/controller_state"),
+        *guard_params(),
     )
 
 
@@ -287,6 +303,7 @@ def computed_torque_params(model: str = DEFAULT_MODEL) -> tuple[RosParam, ...]:
         RosParam("autostart", False, "configure and activate at start-up (a managed node "
                  "otherwise waits in 'unconfigured')", read_only=True),
         _record_depth("~/<joint>/controller_state"),
+        *guard_params(),
     )
 
 

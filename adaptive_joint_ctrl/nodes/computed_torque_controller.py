@@ -17,7 +17,10 @@ the model without payload at nominal gravity.
 
 The plant starts stepping only once every ``<joint>/joint_state`` has a reader, so this
 node also subscribes to those; it computes from ``joint_states`` alone and uses the
-per-joint samples only to count them. Lifecycle and ``autostart`` as ``joint_controller``.
+per-joint samples only to count them. Lifecycle and ``autostart`` as ``joint_controller``,
+and so are the refusals: states and references beyond ``bounds.*``, efforts that would be
+non-finite or beyond them (``refused_steps``, ERROR, nothing published), states stamped
+ahead of the plant's clock (``future_stamp``), no state for ``state_timeout`` (WARN).
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from std_srvs.srv import Trigger
 
 from adaptive_joint_ctrl.core.computed_torque import ComputedTorqueController, JointGains
+from adaptive_joint_ctrl.core.guard import arm_refusal, bounds_from_params, reference_refusal
 from adaptive_joint_ctrl.interface import conversions, topics
 from adaptive_joint_ctrl.interface.conversions import BadInput, JointState
 from adaptive_joint_ctrl.interface.parameters import (
@@ -44,16 +48,20 @@ from adaptive_joint_ctrl.runtime.endpoints import publisher, subscription
 from adaptive_joint_ctrl.runtime.lifecycle import autostart
 from adaptive_joint_ctrl.runtime.node_process import spin_node
 from adaptive_joint_ctrl.runtime.params import declare
+from adaptive_joint_ctrl.runtime.plant_watch import PlantClock, StateWatch
 from adaptive_joint_ctrl.runtime.reference_input import MISSING_REFERENCE, ReferenceInput
 from plant_sim.disturbances import DisturbanceSchedule, disturbance_from_dict
 from plant_sim.model import PlantConditions, Puma560Params
 from plant_sim.models import build_arm_model
 
 PERIOD_MISMATCH = "period_mismatch"
+REFUSED_STEPS = "refused_steps"
 BAD_KEYS = (conversions.NON_FINITE, conversions.WRONG_JOINT, conversions.BAD_ARRAYS,
-            conversions.STALE_STAMP, MISSING_REFERENCE, PERIOD_MISMATCH)
+            conversions.STALE_STAMP, MISSING_REFERENCE, PERIOD_MISMATCH,
+            conversions.FUTURE_STAMP)
+ERROR_KEYS = (conversions.IMPLAUSIBLE, REFUSED_STEPS)
 OTHER_KEYS = ("steps", "saturated", "references", "joint_samples", "reference_waits",
-              "stamp_gaps", "resets")
+              "stamp_gaps", "resets", "state_timeouts")
 WAIT_CHECK_S = 0.02
 SUCCESS = TransitionCallbackReturn.SUCCESS
 
@@ -80,8 +88,9 @@ class ComputedTorqueControllerNode(LifecycleNode):
         cfg.update(declare(self, computed_torque_joint_params(n)))
         self._cfg = cfg
         self._period_ns = int(round(cfg["control_period"] * 1e9))
+        self._bounds = bounds_from_params(cfg)
         self.controller = self._build_controller(cfg)
-        self.diagnostics = NodeDiagnostics(self, BAD_KEYS, OTHER_KEYS)
+        self.diagnostics = NodeDiagnostics(self, BAD_KEYS, OTHER_KEYS, error_keys=ERROR_KEYS)
         self.diagnostics.set_value("lifecycle", "unconfigured")
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._active = False
@@ -90,6 +99,7 @@ class ComputedTorqueControllerNode(LifecycleNode):
         self._state_pubs: dict[str, Any] = {}
         self._input_subs: list[Any] = []
         self._wait_timer = None
+        self._watch: StateWatch | None = None
         self._now_ns = 0
         self._last_stamp_ns: int | None = None
         self._pending: conversions.JointSampleMsg | None = None
@@ -129,15 +139,19 @@ class ComputedTorqueControllerNode(LifecycleNode):
         depth = self._cfg["record_depth"]
         self._state_pubs = {j: publisher(self, topics.computed_torque_state(j), depth)
                             for j in self.joint_names}
-        self._input_subs = [subscription(self, topics.JOINT_STATES, self._on_states,
-                                            topics.CONTROL_INPUT)]
+        states = subscription(self, topics.JOINT_STATES, self._on_states, topics.CONTROL_INPUT)
+        lead_ns = int(round(self._cfg["max_stamp_lead"] * 1e9)) + self._period_ns
+        self._plant_clock = PlantClock(self, lead_ns)
+        self._input_subs = [states, self._plant_clock.subscription]
+        self._watch = StateWatch(self, self.diagnostics, states, self._cfg["state_timeout"],
+                                 lambda: self._active)
         for joint in self.joint_names:
             self._input_subs.append(subscription(
                 self, topics.joint_state(joint),
                 lambda _msg: self.diagnostics.count("joint_samples"), topics.CONTROL_INPUT))
-            self._inputs[joint] = ReferenceInput(self, joint, self.diagnostics,
-                                                 lambda: self._now_ns, self._on_reference,
-                                                 command_topic=None)
+            self._inputs[joint] = ReferenceInput(
+                self, joint, self.diagnostics, lambda: self._now_ns, self._on_reference,
+                command_topic=None, check=lambda ref: reference_refusal(ref, self._bounds))
         self.diagnostics.set_value("lifecycle", "inactive")
         return SUCCESS
 
@@ -171,7 +185,9 @@ class ComputedTorqueControllerNode(LifecycleNode):
             self.destroy_publisher(pub)
         if self._wait_timer is not None:
             self.destroy_timer(self._wait_timer)
-        self._wait_timer = None
+        if self._watch is not None:
+            self._watch.stop()
+        self._wait_timer = self._watch = None
         self._active = False
         self._inputs, self._effort_pubs, self._state_pubs, self._input_subs = {}, {}, {}, []
 
@@ -196,7 +212,13 @@ class ComputedTorqueControllerNode(LifecycleNode):
         except BadInput as error:
             self.diagnostics.bad_input(error.kind, f"joint_states rejected: {error}")
             return
-        self._now_ns = max(self._now_ns, state.stamp_ns)
+        if state.stamp_ns > self._now_ns:
+            ahead = self._plant_clock.too_far_ahead(state.stamp_ns)
+            if ahead:
+                self.diagnostics.bad_input(conversions.FUTURE_STAMP, f"joint_states {ahead}")
+                return
+            self._now_ns = state.stamp_ns
+        self._watch.seen()
         if not self._active:
             return
         if self._last_stamp_ns is not None and state.stamp_ns <= self._last_stamp_ns:
@@ -219,9 +241,20 @@ class ComputedTorqueControllerNode(LifecycleNode):
             self.diagnostics.bad_input(MISSING_REFERENCE, f"no reference for every joint "
                                        f"at {state.stamp_ns} ns; no effort sent")
             return
-        self._check_period(state.stamp_ns)
+        refusal = arm_refusal(state.positions, state.velocities, refs, None, self._bounds,
+                              self.joint_names)
         t_s = state.stamp_ns / conversions.NS_PER_S
-        outputs = self.controller.compute(t_s, state.positions, state.velocities, refs, 0.0)
+        if refusal is None:
+            outputs = self.controller.compute(t_s, state.positions, state.velocities, refs,
+                                              0.0)
+            refusal = arm_refusal(state.positions, state.velocities, refs, outputs,
+                                  self._bounds, self.joint_names)
+        if refusal is not None:
+            self.diagnostics.fault(REFUSED_STEPS, (
+                f"joint_states at {t_s:.6f} s refused: {refusal.reason}; no effort sent"))
+            self.diagnostics.count(refusal.kind)
+            return
+        self._check_period(state.stamp_ns)
         self._last_stamp_ns = state.stamp_ns
         for j, joint in enumerate(self.joint_names):
             out = outputs[j]

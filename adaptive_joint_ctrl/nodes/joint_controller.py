@@ -12,6 +12,14 @@ As ros2_control's controllers: ``unconfigured`` (parameters declared) -> ``inact
 activate itself at start-up. Consecutive answered stamps must be ``control_period``
 apart; a larger multiple is a gap (samples lost, a pause, a reactivation), reported and
 stepped as one period. See docs/ros_interface.md.
+
+Nothing it receives can poison its law (core/guard.py, docs/reliability.md): a state or
+reference beyond its plausibility bounds (``bounds.*``), or a step whose effort or state
+would be non-finite or beyond them, is refused (``refused_steps``: the status turns
+ERROR), nothing is published for it and the law keeps its state. A state stamped more
+than ``max_stamp_lead`` ahead of the plant's clock (the arm's ``clock``) is refused
+(``future_stamp``), never taken as the current time. Without a state for
+``state_timeout`` it reports the plant lost (WARN).
 """
 
 from __future__ import annotations
@@ -26,6 +34,12 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from std_srvs.srv import Trigger
 
 from adaptive_joint_ctrl.core.controllers import build_joint_law
+from adaptive_joint_ctrl.core.guard import (
+    Refusal,
+    bounds_from_params,
+    guarded_compute,
+    reference_refusal,
+)
 from adaptive_joint_ctrl.core.law import (
     InertiaEstimate,
     JointLaw,
@@ -46,13 +60,19 @@ from adaptive_joint_ctrl.runtime.endpoints import publisher, subscription
 from adaptive_joint_ctrl.runtime.lifecycle import autostart
 from adaptive_joint_ctrl.runtime.node_process import spin_node
 from adaptive_joint_ctrl.runtime.params import declare
+from adaptive_joint_ctrl.runtime.plant_watch import PlantClock, StateWatch
 from adaptive_joint_ctrl.runtime.reference_input import MISSING_REFERENCE, ReferenceInput
 
 PERIOD_MISMATCH = "period_mismatch"
+REFUSED_STEPS = "refused_steps"
 BAD_KEYS = (conversions.NON_FINITE, conversions.WRONG_JOINT, conversions.BAD_ARRAYS,
-            conversions.STALE_STAMP, MISSING_REFERENCE, PERIOD_MISMATCH)
+            conversions.STALE_STAMP, MISSING_REFERENCE, PERIOD_MISMATCH,
+            conversions.FUTURE_STAMP)
+# A sample the law refused (its value, or its step's result, beyond the bounds).
+ERROR_KEYS = (conversions.IMPLAUSIBLE, REFUSED_STEPS)
 OTHER_KEYS = ("steps", "saturated", "references", "trajectories", "resets",
-              "repeated_answers", "reference_waits", "stamp_gaps")
+              "repeated_answers", "reference_waits", "stamp_gaps", "resyncs",
+              "state_timeouts")
 # Coupled-joint samples kept for the chapter 5 estimate: it needs only the previous one.
 COUPLED_HISTORY = 16
 # While a state waits for the next window of the reference stream: how often to check
@@ -75,6 +95,9 @@ class JointControllerNode(LifecycleNode):
         self._period_ns = int(round(self._dt * 1e9))
         self._extra_subscribers = own["extra_subscribers"]
         self._record_depth = own["record_depth"]
+        self._bounds = bounds_from_params(own)
+        self._max_lead_ns = int(round(own["max_stamp_lead"] * 1e9)) + self._period_ns
+        self._state_timeout_s = own["state_timeout"]
         self._law_params = specs_by_name(controller_law_params(self.controller_type))
         self._law_values = declare(self, self._law_params.values())
         self._law = self._build_law(self._law_values)
@@ -86,7 +109,8 @@ class JointControllerNode(LifecycleNode):
         self._compute_ns = LogHistogram()
         self._compute_cpu_ns = LogHistogram()
         self.diagnostics = NodeDiagnostics(self, BAD_KEYS, OTHER_KEYS,
-                                           refresh=self._report_timing)
+                                           refresh=self._report_timing,
+                                           error_keys=ERROR_KEYS)
         self.diagnostics.set_value("lifecycle", "unconfigured")
         self._effort_buffer = conversions.EffortBuffer(self.joint)
         self._state_buffer = conversions.ControllerStateBuffer()
@@ -168,6 +192,7 @@ class JointControllerNode(LifecycleNode):
         self._state_pub = None
         self._readers_timer = None
         self._wait_timer = None
+        self._watch: StateWatch | None = None
         self._input_subs: list[Any] = []
 
     def _clear_stamps(self) -> None:
@@ -185,15 +210,20 @@ class JointControllerNode(LifecycleNode):
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._state_pub = publisher(self, topics.CONTROLLER_STATE, self._record_depth)
-        self._input_subs = [subscription(self, topics.joint_state(self.joint),
-                                            self._on_state, topics.CONTROL_INPUT)]
+        state_sub = subscription(self, topics.joint_state(self.joint), self._on_state,
+                                 topics.CONTROL_INPUT)
+        self._plant_clock = PlantClock(self, self._max_lead_ns)
+        self._input_subs = [state_sub, self._plant_clock.subscription]
         if self.coupled_joint is not None:
             self._input_subs.append(subscription(
                 self, topics.joint_state(self.coupled_joint), self._on_coupled,
                 topics.CONTROL_INPUT))
         self.reference = ReferenceInput(self, self.joint, self.diagnostics,
-                                        lambda: self._now_ns, self._on_reference)
+                                        lambda: self._now_ns, self._on_reference,
+                                        check=lambda ref: reference_refusal(ref, self._bounds))
         self._readers_timer = self.create_timer(0.01, self._check_readers, clock=self._steady)
+        self._watch = StateWatch(self, self.diagnostics, state_sub, self._state_timeout_s,
+                                 lambda: self._active)
         self._transition("inactive")
         return SUCCESS
 
@@ -231,6 +261,8 @@ class JointControllerNode(LifecycleNode):
         for pub in (self._effort_pub, self._state_pub):
             if pub is not None:
                 self.destroy_publisher(pub)
+        if self._watch is not None:
+            self._watch.stop()
         for timer in (self._readers_timer, self._wait_timer):
             if timer is not None:
                 self.destroy_timer(timer)
@@ -273,17 +305,28 @@ class JointControllerNode(LifecycleNode):
             self.diagnostics.bad_input(error.kind, f"joint_state rejected: {error}")
             return
         if sample.stamp_ns > self._now_ns:
+            ahead = self._plant_clock.too_far_ahead(sample.stamp_ns)
+            if ahead:
+                self.diagnostics.bad_input(conversions.FUTURE_STAMP, f"joint_state {ahead}")
+                return
             self._now_ns = sample.stamp_ns
+        self._watch.seen()
         if not self._active:
             return
         if sample.stamp_ns == self._last_stamp_ns:
             self._repeat_answer()
             return
         if self._last_stamp_ns is not None and sample.stamp_ns <= self._last_stamp_ns:
-            self.diagnostics.bad_input(
-                conversions.STALE_STAMP, f"joint_state stamp {sample.stamp_ns} ns is not "
-                f"after the last answered {self._last_stamp_ns} ns; ignored")
-            return
+            back = self._plant_clock.went_back(self._last_stamp_ns)
+            if not back:
+                self.diagnostics.bad_input(
+                    conversions.STALE_STAMP, f"joint_state stamp {sample.stamp_ns} ns is not "
+                    f"after the last answered {self._last_stamp_ns} ns; ignored")
+                return
+            self.get_logger().warning(back)
+            self.diagnostics.count("resyncs")
+            self._last_stamp_ns = self._previous_stamp_ns = self._checked_ns = None
+            self._now_ns = sample.stamp_ns
         self._step(sample)
 
     def _repeat_answer(self) -> None:
@@ -404,9 +447,12 @@ class JointControllerNode(LifecycleNode):
                 if inertia is None:
                     self._pending = sample
                     return
-        out = self._law.compute(tuple.__new__(JointSample, (
+        out = guarded_compute(self._law, tuple.__new__(JointSample, (
             sample.position, sample.velocity, ref.position, ref.velocity, ref.acceleration,
-            inertia)), self._dt)
+            inertia)), self._dt, self._bounds)
+        if out.__class__ is Refusal:
+            self._refuse(sample, out)
+            return
         elapsed_ns = time.perf_counter_ns() - started
         cpu_ns = time.thread_time_ns() - cpu_started
         self._compute_ns.add(elapsed_ns)
@@ -420,6 +466,14 @@ class JointControllerNode(LifecycleNode):
         self.diagnostics.count("steps")
         if out.saturated:
             self.diagnostics.count("saturated")
+
+    def _refuse(self, sample: conversions.JointSampleMsg, refusal: Refusal) -> None:
+        """A step the guard refused: counted, logged as an error, nothing published; the
+        stamp stays unanswered (the next one is a gap)."""
+        self.diagnostics.fault(REFUSED_STEPS, (
+            f"state at {sample.stamp_ns / 1e9:.6f} s refused: {refusal.reason}; no effort "
+            "sent, the law keeps its state"))
+        self.diagnostics.count(refusal.kind)
 
     def _report_timing(self) -> None:
         if self._compute_ns.count:

@@ -52,15 +52,17 @@ class RateLimiter:
 
 
 class Counters:
-    """Named event counters, in insertion order, with a set of known-bad keys.
+    """Named event counters, in insertion order, with sets of known-bad keys.
 
     ``bad_keys`` are bad-input counters: any nonzero one turns the node's diagnostic
-    level to WARN.
+    level to WARN. ``error_keys`` count faults: any nonzero one turns it to ERROR.
     """
 
-    def __init__(self, keys: tuple[str, ...] = (), bad_keys: tuple[str, ...] = ()) -> None:
-        self._values: dict[str, int] = {key: 0 for key in keys + bad_keys}
+    def __init__(self, keys: tuple[str, ...] = (), bad_keys: tuple[str, ...] = (),
+                 error_keys: tuple[str, ...] = ()) -> None:
+        self._values: dict[str, int] = {key: 0 for key in keys + bad_keys + error_keys}
         self.bad_keys = frozenset(bad_keys)
+        self.error_keys = frozenset(error_keys)
 
     def add(self, key: str, amount: int = 1) -> int:
         """Increase ``key`` by ``amount``; return the new value."""
@@ -76,6 +78,10 @@ class Counters:
 
     def any_bad(self) -> bool:
         return any(self._values.get(key, 0) for key in self.bad_keys)
+
+    def nonzero(self, keys: frozenset[str]) -> list[str]:
+        """The keys of ``keys`` counted at least once, sorted."""
+        return sorted(key for key in keys if self._values.get(key, 0))
 
     def reset(self, keep: tuple[str, ...] = ()) -> None:
         """Zero every counter but those in ``keep``."""
@@ -157,17 +163,21 @@ class NodeDiagnostics:
     refresh : callable, optional
         Called before each publication, to set values that are costly to compute per
         step (percentiles).
+    error_keys : tuple of str
+        Fault counters: logged as errors and raising the level to ERROR.
     """
 
     def __init__(self, node: Node, bad_keys: tuple[str, ...], keys: tuple[str, ...] = (),
                  publish_period_s: float = 1.0, warn_period_s: float = 1.0,
-                 refresh: Callable[[], None] | None = None) -> None:
+                 refresh: Callable[[], None] | None = None,
+                 error_keys: tuple[str, ...] = ()) -> None:
         self._node = node
         self._refresh = refresh
-        self.counters = Counters(keys, bad_keys)
+        self.counters = Counters(keys, bad_keys, error_keys)
         self._limiter = RateLimiter(warn_period_s)
         self._values: dict[str, str] = {}
         self._error = ""
+        self._warning = ""
         self._publisher = publisher(node, DIAGNOSTICS)
         self._timer = node.create_timer(publish_period_s, self._publish_periodically,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -183,6 +193,21 @@ class NodeDiagnostics:
         if allowed:
             extra = f" ({suppressed} similar suppressed)" if suppressed else ""
             self._node.get_logger().warning(f"{message} [{key}: {total}]{extra}")
+
+    def fault(self, key: str, message: str, also: str = "") -> None:
+        """Count one fault of kind ``key`` (and of ``also``, if given) and log it as an
+        error, rate-limited per key."""
+        total = self.counters.add(key)
+        if also:
+            self.counters.add(also)
+        self.error_limited(key, f"{message} [{key}: {total}]")
+
+    def error_limited(self, key: str, message: str) -> None:
+        """A rate-limited error line (no counter)."""
+        allowed, suppressed = self._limiter.allow(key)
+        if allowed:
+            extra = f" ({suppressed} similar suppressed)" if suppressed else ""
+            self._node.get_logger().error(message + extra)
 
     def count(self, key: str, amount: int = 1) -> None:
         """Count a normal event (no warning)."""
@@ -207,12 +232,26 @@ class NodeDiagnostics:
         """Raise the level to ERROR with ``message`` (empty clears it)."""
         self._error = message
 
+    @property
+    def warning(self) -> str:
+        """The message of ``set_warning``, empty when none is raised."""
+        return self._warning
+
+    def set_warning(self, message: str) -> None:
+        """Raise the level to at least WARN with ``message`` (empty clears it)."""
+        self._warning = message
+
     def status_fields(self) -> tuple[int, str, dict[str, str]]:
         """Level, message and key/values of the current status."""
         values = {key: str(value) for key, value in self.counters.as_dict().items()}
         values.update(self._values)
         if self._error:
             return conversions.DIAG_ERROR, self._error, values
+        faults = self.counters.nonzero(self.counters.error_keys)
+        if faults:
+            return conversions.DIAG_ERROR, "faults: " + ", ".join(faults), values
+        if self._warning:
+            return conversions.DIAG_WARN, self._warning, values
         if self.counters.any_bad():
             bad = [k for k in sorted(self.counters.bad_keys) if self.counters[k]]
             return conversions.DIAG_WARN, "bad input: " + ", ".join(bad), values

@@ -20,6 +20,7 @@ from typing import Any
 
 from rclpy.node import Node
 
+from adaptive_joint_ctrl.core.guard import Refusal
 from adaptive_joint_ctrl.core.reference import ReferenceSample
 from adaptive_joint_ctrl.core.trajectory import Trajectory
 from adaptive_joint_ctrl.interface import conversions, topics
@@ -51,12 +52,17 @@ class ReferenceInput:
         Called after a new trajectory was taken.
     command_topic : str or None
         The private topic of sent trajectories (``~/joint_trajectory``), or None.
+    check : callable, optional
+        ``check(point) -> Refusal | None`` for each point of a new trajectory: one that is
+        refused (beyond the controller's plausibility bounds) rejects the whole message.
     """
 
     def __init__(self, node: Node, joint: str, diagnostics: NodeDiagnostics,
                  now_ns: Callable[[], int], on_change: Callable[[], None],
-                 command_topic: str | None = topics.JOINT_TRAJECTORY.name) -> None:
+                 command_topic: str | None = topics.JOINT_TRAJECTORY.name,
+                 check: Callable[[ReferenceSample], Refusal | None] | None = None) -> None:
         self.joint = joint
+        self._check = check
         self.trajectory: Trajectory | None = None
         self.from_stream = False
         self._node = node
@@ -83,6 +89,7 @@ class ReferenceInput:
         now = self._now_ns()
         try:
             new = conversions.parse_trajectory(msg, self.joint, now)
+            self._check_points(new)
         except (BadInput, ValueError) as error:
             kind = error.kind if isinstance(error, BadInput) else conversions.BAD_ARRAYS
             self._diagnostics.bad_input(kind, f"{what} rejected: {error}")
@@ -104,6 +111,15 @@ class ReferenceInput:
                 f"{new.first_ns / 1e9:.6f} s to {new.last_ns / 1e9:.6f} s (then holding "
                 "its last point)")
         self._on_change()
+
+    def _check_points(self, trajectory: Trajectory) -> None:
+        if self._check is None:
+            return
+        for t_ns, point in trajectory.points.items():
+            refusal = self._check(point)
+            if refusal is not None:
+                raise BadInput(refusal.kind, f"the point at {t_ns / 1e9:.6f} s: "
+                                             f"{refusal.reason}")
 
     def lookup(self, stamp_ns: int, position: float, velocity: float
                ) -> ReferenceSample | str:

@@ -1,0 +1,211 @@
+"""Plausibility bounds on a law's inputs and results, and the guarded step: propose,
+check, then commit.
+
+No rclpy here. A controller node steps its law through ``guarded_compute``: a sample
+whose position, velocity or reference is non-finite or beyond its bound is refused before
+the law sees it, and a step whose effort, gains or state would be non-finite or beyond its
+bound is refused after the law proposed it and before the law commits it. A refused step
+leaves the law's state as it was, so one bad sample cannot poison every later effort.
+The offline runner calls ``compute`` (propose and commit at once, the same arithmetic),
+so its numbers do not depend on the guard.
+
+The bounds catch what no plant produces, not divergence: the plant declares a run
+diverged at ``DIVERGENCE_SPEED_RAD_S``, and the defaults sit above what every shipped
+scenario reaches before that (docs/reliability.md).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, fields
+from typing import NamedTuple, Protocol
+
+from adaptive_joint_ctrl.core.law import JointSample, LawOutput, LawStep
+from adaptive_joint_ctrl.core.params import ParameterSpec
+from adaptive_joint_ctrl.core.reference import ReferenceSample
+from plant_sim.stepper import DIVERGENCE_SPEED_RAD_S
+
+NON_FINITE = "non_finite"
+IMPLAUSIBLE = "implausible"
+# Largest value a bound parameter takes: beyond it products of two bounded values overflow.
+MAX_BOUND = 1e150
+
+
+@dataclass(frozen=True)
+class StepBounds:
+    """Largest magnitudes a controller accepts, per joint and step.
+
+    Attributes
+    ----------
+    position, reference_position : float
+        rad: ten times the reference generator's range of start and goal angles.
+    velocity, reference_velocity : float
+        rad/s: the speed at which the plant declares a run diverged, so a state no plant
+        publishes.
+    reference_acceleration : float
+        rad/s^2: 250 times the fastest shipped reference (39.5 rad/s^2 at p = 0.5 s).
+    effort : float
+        N m, before the law's own ``effort_limit`` clamp. Diverging runs command up to
+        9.4e8 N m in their last period before the plant declares the divergence
+        (ch5_est_p05); a bound below that would turn a divergence into refused steps.
+    law_state : float
+        Each number of the law's state (its integrals, in their own units); stable runs
+        stay below 300, diverging ones below 3e5 before the plant's verdict.
+    """
+
+    position: float = 1e3
+    velocity: float = DIVERGENCE_SPEED_RAD_S
+    reference_position: float = 1e3
+    reference_velocity: float = DIVERGENCE_SPEED_RAD_S
+    reference_acceleration: float = 1e4
+    effort: float = 1e12
+    law_state: float = 1e9
+
+    def __post_init__(self) -> None:
+        for item in fields(self):
+            value = getattr(self, item.name)
+            if not (isinstance(value, (int, float)) and 0.0 < value <= MAX_BOUND):
+                raise ValueError(f"bounds.{item.name} must be > 0 and <= {MAX_BOUND:g}, "
+                                 f"got {value!r}")
+
+
+_UNITS = {"position": "rad", "velocity": "rad/s", "reference_position": "rad",
+          "reference_velocity": "rad/s", "reference_acceleration": "rad/s^2",
+          "effort": "N m", "law_state": "in the state's own units"}
+_WHAT = {"position": "|measured position|", "velocity": "|measured velocity|",
+         "reference_position": "|reference position|",
+         "reference_velocity": "|reference velocity|",
+         "reference_acceleration": "|reference acceleration|",
+         "effort": "|effort| a step may command (before effort_limit)",
+         "law_state": "|each number of the law's state| (its integrals)"}
+
+
+def bounds_specs() -> tuple[ParameterSpec, ...]:
+    """The ``bounds.*`` parameters of the controller nodes, with their defaults."""
+    defaults = StepBounds()
+    return tuple(ParameterSpec(
+        f"bounds.{item.name}", float(getattr(defaults, item.name)),
+        f"largest plausible {_WHAT[item.name]}, {_UNITS[item.name]}: a step beyond it is "
+        "refused (implausible), nothing is published", 1e-12, MAX_BOUND)
+        for item in fields(StepBounds))
+
+
+def bounds_from_params(values: dict[str, float]) -> StepBounds:
+    """``StepBounds`` from ``bounds.<field>`` values (missing ones keep their default)."""
+    prefix = "bounds."
+    return StepBounds(**{k[len(prefix):]: float(v) for k, v in values.items()
+                         if k.startswith(prefix)})
+
+
+class Refusal(NamedTuple):
+    """Why a step was refused: ``kind`` is its counter key (``NON_FINITE`` or
+    ``IMPLAUSIBLE``), ``reason`` one line naming the value and its bound."""
+
+    kind: str
+    reason: str
+
+
+class GuardedLaw(Protocol):
+    """A ``JointLaw`` that can propose a step without taking it."""
+
+    def propose(self, sample: JointSample, dt: float) -> LawStep:
+        """The step from ``sample`` over ``dt`` (s), the law's state left as it is."""
+
+    def commit(self, step: LawStep) -> None:
+        """Adopt the state of a step ``propose`` returned."""
+
+
+def _value_refusal(name: str, value: float, bound: float) -> Refusal | None:
+    if not math.isfinite(value):
+        return Refusal(NON_FINITE, f"{name} is {value}")
+    if abs(value) > bound:
+        return Refusal(IMPLAUSIBLE, f"{name} {value:.6g} is beyond bounds.{name} "
+                                    f"({bound:g})")
+    return None
+
+
+def values_refusal(values: Sequence[tuple[str, float]], bounds: StepBounds
+                   ) -> Refusal | None:
+    """The first of ``(bound name, value)`` that is non-finite or beyond its bound."""
+    for name, value in values:
+        refusal = _value_refusal(name, value, getattr(bounds, name))
+        if refusal is not None:
+            return refusal
+    return None
+
+
+def sample_refusal(sample: JointSample, bounds: StepBounds) -> Refusal | None:
+    """Why a law must not see ``sample``, or None."""
+    b = bounds
+    # One comparison chain on the path of every step; NaN fails every comparison.
+    if (abs(sample.position) <= b.position and abs(sample.velocity) <= b.velocity
+            and abs(sample.ref_position) <= b.reference_position
+            and abs(sample.ref_velocity) <= b.reference_velocity
+            and abs(sample.ref_acceleration) <= b.reference_acceleration
+            and math.isfinite(sample.inertia)):
+        return None
+    return values_refusal((
+        ("position", sample.position), ("velocity", sample.velocity),
+        ("reference_position", sample.ref_position),
+        ("reference_velocity", sample.ref_velocity),
+        ("reference_acceleration", sample.ref_acceleration)), bounds) or Refusal(
+        NON_FINITE, f"inertia estimate is {sample.inertia}")
+
+
+def reference_refusal(ref: ReferenceSample, bounds: StepBounds) -> Refusal | None:
+    """Why a reference point must not be taken, or None."""
+    return values_refusal((("reference_position", ref.position),
+                           ("reference_velocity", ref.velocity),
+                           ("reference_acceleration", ref.acceleration)), bounds)
+
+
+def output_refusal(output: LawOutput, state: Sequence[float], bounds: StepBounds
+                   ) -> Refusal | None:
+    """Why a proposed step must not be taken (its effort, gains or state), or None."""
+    limit = bounds.law_state
+    if (abs(output.effort) <= bounds.effort and all(map(math.isfinite, output[1:6]))
+            and all(map(limit.__ge__, map(abs, state)))):
+        return None
+    refusal = _value_refusal("effort", output.effort, bounds.effort)
+    if refusal is not None:
+        return refusal
+    for name in ("r", "k_i", "k_p", "k_d", "k_f"):
+        value = getattr(output, name)
+        if not math.isfinite(value):
+            return Refusal(NON_FINITE, f"the step's {name} is {value}")
+    worst = next(i for i, value in enumerate(state) if not abs(value) <= limit)
+    kind = IMPLAUSIBLE if math.isfinite(state[worst]) else NON_FINITE
+    return Refusal(kind, f"the law's state would become {state[worst]:.6g} (entry {worst}), "
+                         f"beyond bounds.law_state ({limit:g})")
+
+
+def guarded_compute(law: GuardedLaw, sample: JointSample, dt: float, bounds: StepBounds
+                    ) -> LawOutput | Refusal:
+    """One step of ``law``, or the ``Refusal`` that kept its state as it was."""
+    refusal = sample_refusal(sample, bounds)
+    if refusal is not None:
+        return refusal
+    step = law.propose(sample, dt)
+    refusal = output_refusal(step.output, step.state, bounds)
+    if refusal is not None:
+        return refusal
+    law.commit(step)
+    return step.output
+
+
+def arm_refusal(positions: Sequence[float], velocities: Sequence[float],
+                refs: Sequence[ReferenceSample], outputs: Sequence[LawOutput] | None,
+                bounds: StepBounds, joint_names: Sequence[str]) -> Refusal | None:
+    """For an arm controller (computed torque): why its inputs (``outputs`` None) or its
+    outputs must not be used, naming the joint."""
+    for j, joint in enumerate(joint_names):
+        if outputs is None:
+            refusal = sample_refusal(JointSample(
+                positions[j], velocities[j], refs[j].position, refs[j].velocity,
+                refs[j].acceleration), bounds)
+        else:
+            refusal = output_refusal(outputs[j], (), bounds)
+        if refusal is not None:
+            return Refusal(refusal.kind, f"{joint}: {refusal.reason}")
+    return None

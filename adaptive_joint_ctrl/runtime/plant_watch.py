@@ -1,0 +1,116 @@
+"""What a controller knows of its plant besides the states: the plant's clock, against
+which a state's stamp is checked, and how long ago the last state came.
+
+A controller's time is the stamps of its states. A stamp far ahead of the plant's clock
+(the arm's ``clock``) is no state of this plant, and taking it as the current time would
+make every real state after it stale, so it is refused (``future_stamp``). When the
+plant's clock goes back behind the last answered stamp (a reset of the plant), the
+controller follows it. And a controller that gets no state for ``state_timeout`` says so
+(WARN): the plant finished, paused, or was lost. See docs/reliability.md.
+"""
+
+from __future__ import annotations
+
+import time
+
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+
+from adaptive_joint_ctrl.interface import conversions, topics
+from adaptive_joint_ctrl.runtime.diagnostics import NodeDiagnostics
+from adaptive_joint_ctrl.runtime.endpoints import subscription
+
+# How often an active controller checks that states still come, s.
+STATE_CHECK_S = 0.25
+
+
+class PlantClock:
+    """The plant's newest clock, taken serialized and decoded only when a stamp needs it.
+
+    Parameters
+    ----------
+    node : Node
+        The controller; the subscription to the arm's ``clock`` is created here.
+    lead_ns : int
+        How far a state's stamp may be ahead of the clock, ns (``max_stamp_lead`` plus
+        one control period: the plant publishes a step's state just before its clock).
+    """
+
+    def __init__(self, node: Node, lead_ns: int) -> None:
+        self.lead_ns = lead_ns
+        self._data: bytes | None = None
+        self._ns: int | None = None
+        self.subscription = subscription(node, topics.CLOCK, self._take, topics.CONTROL_INPUT,
+                                         raw=True)
+
+    def _take(self, data: bytes) -> None:
+        self._data = data
+
+    def now_ns(self) -> int | None:
+        """The plant's newest clock, ns; None before its first message."""
+        if self._data is not None:
+            self._ns = conversions.serialized_clock_ns(self._data)
+            self._data = None
+        return self._ns
+
+    def too_far_ahead(self, stamp_ns: int) -> str:
+        """Why ``stamp_ns`` cannot be a state of this plant now, or an empty string
+        (also before the clock's first message: nothing to check against then)."""
+        known = self._ns
+        if known is not None and stamp_ns <= known + self.lead_ns:
+            return ""  # the common case, without decoding the newest clock
+        clock = self.now_ns()
+        if clock is None or stamp_ns <= clock + self.lead_ns:
+            return ""
+        return (f"stamped {stamp_ns / 1e9:.9f} s, ahead of the plant's clock "
+                f"({clock / 1e9:.9f} s) by more than max_stamp_lead; refused")
+
+    def went_back(self, last_answered_ns: int) -> str:
+        """Why a stamp before ``last_answered_ns`` is no stale state but the plant's
+        time after a reset (its clock went back behind it), or an empty string."""
+        clock = self.now_ns()
+        if clock is None or clock + self.lead_ns >= last_answered_ns:
+            return ""
+        return (f"the plant's clock went back to {clock / 1e9:.6f} s, before the last "
+                f"answered state at {last_answered_ns / 1e9:.6f} s: answering from its time "
+                "on (the law keeps its state; ~/reset zeroes it)")
+
+
+class StateWatch:
+    """Reports, as a WARN, an active controller that got no state for ``timeout_s``.
+
+    ``seen()`` is called for every state; ``stop()`` destroys the timer.
+    """
+
+    def __init__(self, node: Node, diagnostics: NodeDiagnostics, state_sub,
+                 timeout_s: float, active) -> None:
+        self._node = node
+        self._diagnostics = diagnostics
+        self._sub = state_sub
+        self._timeout_s = timeout_s
+        self._active = active
+        self._at: float | None = None
+        self._timer = node.create_timer(STATE_CHECK_S, self._check,
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def seen(self) -> None:
+        self._at = time.monotonic()
+
+    def _check(self) -> None:
+        if not self._active() or self._at is None:
+            return
+        silent = time.monotonic() - self._at
+        if silent < self._timeout_s:
+            self._diagnostics.set_warning("")
+            return
+        gone = ("it has no publisher: the plant is gone" if not self._sub.get_publisher_count()
+                else "the plant finished, paused or is stopped")
+        message = (f"no state on {self._sub.topic_name} for {silent:.1f} s (state_timeout): "
+                   f"{gone}")
+        if not self._diagnostics.warning:
+            self._diagnostics.count("state_timeouts")
+        self._diagnostics.set_warning(message)
+        self._diagnostics.warn_limited("state_timeout", message)
+
+    def stop(self) -> None:
+        self._node.destroy_timer(self._timer)

@@ -1,0 +1,127 @@
+"""The guard on every law type (core/guard.py): the issue's triggers poison an unguarded
+law and leave a guarded one as it was; property tests over any float, infinite or NaN
+input, through the message conversions as a node takes them."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from adaptive_joint_ctrl.core.controllers import build_joint_law
+from adaptive_joint_ctrl.core.guard import (
+    IMPLAUSIBLE,
+    NON_FINITE,
+    Refusal,
+    StepBounds,
+    bounds_from_params,
+    bounds_specs,
+    guarded_compute,
+)
+from adaptive_joint_ctrl.core.law import JointSample
+from adaptive_joint_ctrl.core.reference import CycloidReference
+from adaptive_joint_ctrl.interface import conversions
+
+LAW_TYPES = ("thesis_adaptive", "improved_adaptive", "pid", "seraji1989")
+REF = CycloidReference(-1.0, 0.0, 1.0)
+DT = 1e-3
+BOUNDS = StepBounds()
+# The issue's triggers: (position, velocity, reference acceleration) of one sample.
+TRIGGERS = {"velocity 1e300": (-1.0, 1e300, None), "position 1e300": (1e300, 0.0, None),
+            "reference acceleration 1e300": (-1.0, 0.0, 1e300),
+            "position glitch 1e10": (1e10, 0.0, None)}
+
+
+def sample(k: int, q: float = -1.0, qd: float = 0.0, acc: float | None = None) -> JointSample:
+    ref = REF.sample(k * DT)
+    return JointSample(q, qd, ref.position, ref.velocity,
+                       ref.acceleration if acc is None else acc)
+
+
+def state_of(law) -> tuple[float, ...]:
+    """The law's committed state, whatever its type."""
+    return (*getattr(law, "_integrals", ()), *getattr(law, "_last_integrands", ()),
+            getattr(law, "integral_term", 0.0))
+
+
+@pytest.mark.parametrize("law_type", LAW_TYPES)
+@pytest.mark.parametrize("trigger", sorted(TRIGGERS))
+def test_a_trigger_poisons_the_bare_law_and_not_the_guarded_one(law_type, trigger):
+    q, qd, acc = TRIGGERS[trigger]
+    bare, guarded, clean = (build_joint_law(law_type, {}) for _ in range(3))
+    for k in range(5):
+        for law in (bare, guarded, clean):
+            law.compute(sample(k), DT)
+    kept = state_of(guarded)
+    bare.compute(sample(5, q, qd, acc), DT)
+    refusal = guarded_compute(guarded, sample(5, q, qd, acc), DT, BOUNDS)
+    assert isinstance(refusal, Refusal) and refusal.kind == IMPLAUSIBLE, refusal
+    assert state_of(guarded) == kept
+    later = [bare.compute(sample(k), DT).effort for k in range(6, 10)]
+    expected = [clean.compute(sample(k), DT).effort for k in range(6, 10)]
+    if law_type == "thesis_adaptive":
+        # Without the guard one sample spoils every later effort of the thesis law (the
+        # issue's -inf, NaN, -6.37e18); the others' state survives some triggers.
+        assert not any(math.isfinite(e) and abs(e - x) < 1.0 for e, x in zip(later, expected))
+    clean2 = build_joint_law(law_type, {})
+    for k in range(5):
+        clean2.compute(sample(k), DT)
+    for k in range(6, 10):
+        out = guarded_compute(guarded, sample(k), DT, BOUNDS)
+        assert out == clean2.compute(sample(k), DT)
+        assert math.isfinite(out.effort) and abs(out.effort) < 1e3
+
+
+def test_a_step_whose_state_or_effort_would_leave_the_bounds_is_refused():
+    tight = StepBounds(law_state=1e-6)
+    law = build_joint_law("thesis_adaptive", {})
+    refusal = guarded_compute(law, sample(0, q=-0.9), DT, tight)
+    assert refusal.kind == IMPLAUSIBLE and "bounds.law_state" in refusal.reason
+    assert law.integrals == (0.0, 0.0, 0.0, 0.0)
+    refusal = guarded_compute(law, sample(0, q=-0.9), DT, StepBounds(effort=1e-3))
+    assert refusal.kind == IMPLAUSIBLE and "bounds.effort" in refusal.reason
+    assert guarded_compute(law, sample(0, qd=math.nan), DT, BOUNDS).kind == NON_FINITE
+
+
+def test_the_bounds_are_parameters_with_their_defaults():
+    specs = {s.name: s for s in bounds_specs()}
+    assert set(specs) == {f"bounds.{n}" for n in StepBounds.__dataclass_fields__}
+    assert bounds_from_params({n: s.default for n, s in specs.items()}) == StepBounds()
+    assert bounds_from_params({"bounds.position": 2.0}).position == 2.0
+    with pytest.raises(ValueError, match="bounds.velocity"):
+        StepBounds(velocity=0.0)
+
+
+ANY_FLOAT = st.floats(allow_nan=True, allow_infinity=True)
+WIDE = st.one_of(ANY_FLOAT, st.floats(-10.0, 10.0), st.sampled_from(
+    [1e10, -1e10, 1e154, 1e300, -1e300, 999.0, -1e4]))
+
+
+@settings(max_examples=300, deadline=None)
+@given(law_type=st.sampled_from(LAW_TYPES), limit=st.sampled_from([0.0, 50.0]),
+       values=st.lists(st.tuples(WIDE, WIDE, WIDE, WIDE, WIDE), min_size=1, max_size=6))
+def test_any_input_gives_a_finite_bounded_effort_or_none(law_type, limit, values):
+    """The property of the issue, through the message conversions as the node takes a
+    state: for any finite, infinite or NaN input the effort published is finite and within
+    the configured bound, or nothing is published, and the law's state stays finite."""
+    law = build_joint_law(law_type, {"effort_limit": limit})
+    bound = limit or BOUNDS.effort
+    buffer = conversions.EffortBuffer("shoulder")
+    for k, (q, qd, ref_q, ref_v, ref_a) in enumerate(values):
+        msg = conversions.joint_state_msg(k * 1_000_000, ["shoulder"], [q], [qd])
+        try:
+            state = conversions.parse_single_joint_state(msg, "shoulder")
+        except conversions.BadInput as error:
+            assert error.kind == conversions.NON_FINITE
+            continue
+        out = guarded_compute(law, JointSample(state.position, state.velocity, ref_q, ref_v,
+                                               ref_a), DT, BOUNDS)
+        if isinstance(out, Refusal):
+            assert out.kind in (IMPLAUSIBLE, NON_FINITE)
+            continue
+        _, effort = conversions.parse_effort(buffer.effort(k * 1_000_000, out.effort),
+                                             "shoulder")
+        assert math.isfinite(effort) and abs(effort) <= bound
+        assert all(math.isfinite(v) for v in state_of(law))
