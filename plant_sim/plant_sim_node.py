@@ -10,10 +10,15 @@ namespace the arm's clock is ``<ns>/clock`` (interface/topics.py). Being the sou
 sim time, it refuses ``use_sim_time``.
 
 - ``lockstep``: it advances as soon as every joint has answered, so runs are
-  deterministic; a joint that does not answer within ``effort_timeout`` (wall s) gets the
-  ``safe_action`` (hold, zero or damping).
+  deterministic. A joint that does not answer within ``effort_timeout`` (wall s) pauses
+  sim time: an error names its controller, the status is ERROR, the states are
+  republished, and the run goes on when the controller answers, or ends
+  (``controller_lost``) after ``controller_loss_timeout``. Never one step per timeout.
 - ``realtime``: a steady wall-clock timer advances it every period with the latest valid
-  effort (zero-order hold); a step without a fresh effort is a deadline miss. A tick
+  effort (zero-order hold); a step without a fresh effort is a deadline miss, and a joint
+  without any effort for ``effort_timeout`` gets the ``safe_action`` (hold, zero or
+  damping): an error names its controller, ``effort_timeouts`` and ``safe_actions``
+  count it, and the run ends ``finished_with_safe_actions``. A tick
   publishes only ``<joint>/joint_state`` and ``clock`` at once; the step's
   ``joint_states``, ``applied_effort`` and ``disturbance`` follow once its efforts are
   in (or after the next tick's states), in the slack of the period.
@@ -64,9 +69,12 @@ DUPLICATE_EFFORT = "duplicate_effort"
 PUBLISHER_CONFLICT = "effort_publisher_conflict"
 BAD_KEYS = (conversions.NON_FINITE, conversions.WRONG_JOINT, conversions.BAD_ARRAYS,
             conversions.STALE_STAMP, DUPLICATE_EFFORT, PUBLISHER_CONFLICT)
-OTHER_KEYS = ("steps", "effort_timeouts", "safe_actions", "deadline_misses", "late_efforts",
-              "saturated", "resets", "external_torques", "state_resends", "repeated_efforts",
-              "injected_misses", "deadline_miss_runs")
+# A controller missing past effort_timeout, and a joint-step without its controller's
+# effort: faults, the status turns ERROR.
+ERROR_KEYS = ("effort_timeouts", "safe_actions")
+OTHER_KEYS = ("steps", "deadline_misses", "late_efforts", "saturated", "resets",
+              "external_torques", "state_resends", "repeated_efforts", "injected_misses",
+              "deadline_miss_runs")
 SIM_TIME_REFUSAL = ("use_sim_time must be false: plant_sim is the source of sim time (it "
                     "publishes the clock) and cannot run on it")
 
@@ -110,11 +118,14 @@ class PlantSimNode(Node):
         self.stepper = self._build_stepper(cfg)
         self.realtime = cfg["timing_mode"] == "realtime"
         self.diagnostics = NodeDiagnostics(self, BAD_KEYS, OTHER_KEYS,
-                                           refresh=self._report_latency)
+                                           refresh=self._report_latency,
+                                           error_keys=ERROR_KEYS)
         self.diagnostics.set_value("plant_step", self.plant_step)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._latency_ns = LogHistogram()
         self._external_runtime = [0.0] * n
+        # Who published each joint's effort when the run started, to name it once gone.
+        self._effort_sources: dict[str, list[str]] = {}
         self._create_interfaces()
         self._reset_loop()
         self.started = False
@@ -223,6 +234,12 @@ class PlantSimNode(Node):
         self._latest_effort_at: list[int | None] = [None] * n
         self._latest_effort_stamp = [-1] * n
         self._missed_last_tick = False
+        # Joints whose controller is missing past effort_timeout (realtime), when the
+        # lockstep pause began, and how long sim time stood paused in all.
+        self._lost: set[str] = set()
+        self._paused_since: float | None = None
+        self._paused_s = 0.0
+        self._lost_controllers: dict[str, str] = {}
 
     # --- start and readiness ---------------------------------------------------------
 
@@ -249,6 +266,7 @@ class PlantSimNode(Node):
             self.diagnostics.warn_limited("waiting", f"waiting for {missing}")
             return
         self.started = True
+        self._effort_sources = self._effort_publishers()
         self._started_at = time.monotonic()
         self._started_cpu = time.process_time()
         self.destroy_timer(self._ready_timer)
@@ -258,6 +276,40 @@ class PlantSimNode(Node):
             # A full period for the first answer, like every later one: the timer has run
             # since start-up, so its next tick could otherwise come at any moment.
             self._loop_timer.reset()
+
+    def _effort_publishers(self) -> dict[str, list[str]]:
+        """The nodes publishing each joint's effort, by full name."""
+        sources = {}
+        for joint, sub in zip(self.joint_names, self._effort_subs):
+            infos = self.get_publishers_info_by_topic(sub.topic_name)
+            sources[joint] = sorted(
+                f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos)
+        return sources
+
+    def _name_controllers(self, joints: Sequence[str]) -> str:
+        """The controllers of ``joints``, named for a log line; one without a publisher
+        any more is named as last seen, and said to be gone."""
+        now = self._effort_publishers()
+        parts = []
+        for joint in joints:
+            if now[joint]:
+                self._effort_sources[joint] = now[joint]
+                parts.append(f"{', '.join(now[joint])} ({joint})")
+            else:
+                known = ", ".join(self._effort_sources.get(joint, [])) or "its controller"
+                parts.append(f"{known} ({joint}; gone: {joint}/effort has no publisher)")
+        return "; ".join(parts)
+
+    def _controller_lost(self, joints: Sequence[str], what: str) -> None:
+        """Record and report the controllers of ``joints`` as missing."""
+        text = self._name_controllers(joints)
+        for joint in joints:
+            self._lost_controllers[joint] = text
+        self.diagnostics.set_value("lost_controllers", " | ".join(
+            sorted(set(self._lost_controllers.values()))))
+        self.diagnostics.set_error(f"no effort from {text}: {what}")
+        self.diagnostics.error_limited("lost", f"no effort from {text} within effort_timeout "
+                                               f"at t = {self.stepper.time_s:.3f} s: {what}")
 
     def _on_start(self, _request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:
@@ -374,6 +426,8 @@ class PlantSimNode(Node):
             self._advance(self._lockstep_efforts())
 
     def _lockstep_efforts(self) -> list[float]:
+        """Every joint's effort; a joint in conflict (two efforts, two publishers) gets
+        the safe action."""
         efforts = []
         for j, name in enumerate(self.joint_names):
             if name in self._efforts and name not in self._conflicted:
@@ -384,19 +438,30 @@ class PlantSimNode(Node):
         return efforts
 
     def _check_timeout(self) -> None:
+        """Lockstep: while an effort is missing, republish the states; past
+        ``effort_timeout`` pause sim time (an error names the controller), past
+        ``controller_loss_timeout`` end the run."""
         if not self.started or self.finished or self._awaiting_ns is None:
             return
         now = time.monotonic()
-        if now - self._published_at < self.get_parameter("effort_timeout").value:
-            if now - self._sent_at >= self.get_parameter("state_resend_period").value:
-                self._resend_states(now)
+        if now - self._sent_at >= self.get_parameter("state_resend_period").value:
+            self._resend_states(now)
+        waited = now - self._published_at
+        if waited < self.get_parameter("effort_timeout").value:
             return
         missing = [j for j in self.joint_names if j not in self._efforts]
-        self.diagnostics.count("effort_timeouts")
-        self.diagnostics.warn_limited("timeout", f"no effort from {missing} within "
-                                      f"effort_timeout at {self._awaiting_ns} ns: applying "
-                                      f"{self.get_parameter('safe_action').value}")
-        self._advance(self._lockstep_efforts())
+        loss_timeout = self.get_parameter("controller_loss_timeout").value
+        if self._paused_since is None:
+            self._paused_since = self._published_at
+            self.diagnostics.count("effort_timeouts")
+            self._controller_lost(missing, (
+                f"sim time paused at {self.stepper.time_s:.3f} s until it answers; the run "
+                f"ends after controller_loss_timeout ({loss_timeout:g} s)"))
+        elif waited >= loss_timeout:
+            self._paused_s += now - self._paused_since
+            self._finish(f"no effort from {self._name_controllers(missing)} for {waited:.1f} s "
+                         f"(controller_loss_timeout): the run ends at step "
+                         f"{self.stepper.step_index}", topics.PLANT_CONTROLLER_LOST)
 
     def _resend_states(self, now: float) -> None:
         """Republish the awaited step's joint states. Discovery matches each side of a
@@ -421,12 +486,22 @@ class PlantSimNode(Node):
         timeout_steps = self.get_parameter("effort_timeout").value * 1e9 / self.period_ns
         efforts = []
         fresh = True
+        step = self.stepper.step_index
         for j, name in enumerate(self.joint_names):
             at = self._latest_effort_at[j]
             fresh = fresh and name in self._efforts and name not in self._conflicted
-            if name in self._conflicted or at is None or (
-                    self.stepper.step_index - at > timeout_steps):
+            # Before a joint's first effort its silence counts from the run's start.
+            silent = step - at if at is not None else step
+            if silent > timeout_steps:
+                self._lose_in_realtime(name)
+            elif name in self._lost:
+                self._lost.discard(name)
+                self.get_logger().info(f"an effort for {name} again at t = "
+                                       f"{self.stepper.time_s:.3f} s")
+            if name in self._conflicted or at is None or name in self._lost:
                 efforts.append(self._safe_torque(j))
+                if name in self._conflicted or name in self._lost:
+                    self.diagnostics.count("safe_actions")
             else:
                 efforts.append(self._latest_effort[j])
         if not fresh:
@@ -437,7 +512,28 @@ class PlantSimNode(Node):
         self._missed_last_tick = not fresh
         self._advance(efforts)
 
+    def _lose_in_realtime(self, joint: str) -> None:
+        if joint in self._lost:
+            return
+        self._lost.add(joint)
+        self.diagnostics.count("effort_timeouts")
+        action = self.get_parameter("safe_action").value
+        self._controller_lost([joint], f"applying the safe action ({action}) until it "
+                                       "answers")
+
+    def _resume(self) -> None:
+        """Lockstep: the missing effort came; sim time goes on."""
+        paused = time.monotonic() - self._paused_since
+        self._paused_s += paused
+        self._paused_since = None
+        self.diagnostics.set_error("")
+        self.diagnostics.set_value("paused_s", f"{self._paused_s:.3f}")
+        self.get_logger().warning(f"every effort in after a pause of {paused:.2f} s: sim time "
+                                  f"goes on from {self.stepper.time_s:.3f} s")
+
     def _advance(self, efforts: list[float]) -> None:
+        if self._paused_since is not None:
+            self._resume()
         stamp_ns = self.stepper.step_index * self.period_ns
         # The run-time torque goes in after the actuator's limit, like the schedule's.
         extra = self._external_runtime if any(self._external_runtime) else ()
@@ -463,9 +559,9 @@ class PlantSimNode(Node):
         if finished:
             self._flush_records()
         if diverged:
-            self._finish(f"diverged at {self.stepper.time_s} s", diverged=True)
+            self._finish(f"diverged at {self.stepper.time_s} s", topics.PLANT_DIVERGED)
         elif finished:
-            self._finish(f"finished {self.n_steps} steps")
+            self._finish(f"finished {self.n_steps} steps", topics.PLANT_FINISHED)
 
     def _record(self, publisher: Any, buffer: conversions.JointStateBuffer, stamp_ns: int,
                 positions: Sequence[float] = (), velocities: Sequence[float] = (),
@@ -509,9 +605,18 @@ class PlantSimNode(Node):
         self._record(self._states_pub, self._states_buffer, stamp_ns, q, qd,
                      self._last_applied)
 
-    def _finish(self, message: str, diverged: bool = False) -> None:
+    def _finish(self, message: str, state: str) -> None:
+        """End the run in ``state`` (``topics.PLANT_END_STATES``), said in /diagnostics:
+        ERROR unless every step had its controllers' efforts."""
         self.finished = True
         self._awaiting_ns = None
+        safe = self.diagnostics.counters["safe_actions"]
+        if state == topics.PLANT_FINISHED and safe:
+            state = topics.PLANT_FINISHED_WITH_SAFE_ACTIONS
+            message += f" with {safe} safe actions"
+        good = state == topics.PLANT_FINISHED
+        if not good:
+            self.diagnostics.set_error(message)
         # The run's figures end at its last step, not after the wait for the readers.
         wall = time.monotonic() - self._started_at
         steps = max(1, self.stepper.step_index)
@@ -519,8 +624,9 @@ class PlantSimNode(Node):
         # Readers (a recorder) hold every sample before the end is announced.
         self._states_pub.wait_for_all_acked(
             Duration(seconds=self.get_parameter("ack_timeout").value))
-        self.diagnostics.set_values({"state": "diverged" if diverged else "finished",
+        self.diagnostics.set_values({"state": state,
                                      "final_step": self.stepper.step_index,
+                                     "paused_s": f"{self._paused_s:.3f}",
                                      "run_wall_s": f"{wall:.3f}",
                                      "steps_per_wall_s": f"{self.stepper.step_index / wall:.1f}",
                                      "process_cpu_us_per_step": f"{cpu_us:.0f}"})
@@ -535,7 +641,7 @@ class PlantSimNode(Node):
                       f"{values['deadline_miss_runs']} runs), latency p50/p99/max "
                       + "/".join(values.get(f"latency_us_{q}", "n/a")
                                  for q in ("p50", "p99", "max")) + " us")
-        (self.get_logger().error if diverged else self.get_logger().info)(
+        (self.get_logger().info if good else self.get_logger().error)(
             f"{message} ({self.stepper.step_index / wall:.0f} steps per wall second; "
             f"{cpu_us:.0f} us of process CPU per step){timing}")
 
@@ -558,6 +664,8 @@ class PlantSimNode(Node):
         self._reset_loop()
         self._external_runtime = [0.0] * len(self.joint_names)
         self.finished = False
+        self.diagnostics.set_error("")
+        self.diagnostics.set_value("lost_controllers", "")
         # The statistics of the new run start now: counters, latency, steps per second.
         self.diagnostics.counters.reset(keep=("resets",))
         self.diagnostics.count("resets")

@@ -184,6 +184,13 @@ def run_facts(bringup: BringUp, result, args: argparse.Namespace) -> RunFacts:
             return 0
     failed = {name: f"exit status {code}" for name, code in bringup.exit_codes.items()
               if code != 0}
+    if count("effort_timeouts"):
+        # A controller that gave no effort within effort_timeout: lost for a while.
+        what = ("the plant paused sim time" if args.timing_mode == "lockstep" else
+                "the plant applied its safe action")
+        failed[plant.get("lost_controllers") or "a controller"] = (
+            f"no effort within effort_timeout, {count('effort_timeouts')} times: {what}; the "
+            f"plant's state {plant.get('state', '?')}")
     return RunFacts(
         diverged_at_s=result.diverged_at_s,
         expect_divergence=bool(bringup.scenario.expect_divergence),

@@ -67,7 +67,7 @@ class RunRecord:
 
     def missing(self, period_ns: int) -> str:
         """What ``complete`` still waits for, in words; empty once complete."""
-        if self.plant_state not in ("finished", "diverged"):
+        if self.plant_state not in topics.PLANT_END_STATES:
             return "the plant's report of the end of the run"
         stamps = [k * period_ns for k in range(self.plant_final_step)]
         gaps = {topic: [s for s in stamps if s not in record] for topic, record in (
@@ -274,7 +274,7 @@ class RunCollector(Node):
                 self.reported_since_end.add(node)
             if node == self._plant_name:
                 self.record.plant_diagnostics = values
-                if values.get("state") in ("finished", "diverged"):
+                if values.get("state") in topics.PLANT_END_STATES:
                     self.record.plant_state = values["state"]
                     self.record.plant_final_step = int(values["final_step"])
         self._check_done()

@@ -215,13 +215,18 @@ def plant_params(model: str = DEFAULT_MODEL) -> tuple[RosParam, ...]:
                  read_only=True),
         RosParam("disturbances", "[]", "disturbance schedule: a YAML/JSON list of scenario "
                  "disturbance entries", read_only=True),
-        RosParam("effort_timeout", 1.0, "wall time to wait for a joint's effort before the "
-                 "safe action, s", 1e-3, 3600.0),
+        RosParam("effort_timeout", 1.0, "wall time without a joint's effort after which "
+                 "its controller counts as missing (lockstep: sim time pauses; realtime: the "
+                 "safe action), s", 1e-3, 3600.0),
         RosParam("state_resend_period", 0.25, "lockstep: while a joint's effort for the "
                  "current step is missing, republish the joint states this often (a sample "
                  "sent while discovery completes is lost), s", 1e-3, 3600.0),
-        RosParam("safe_action", "hold", "torque of a joint whose controller is missing or "
-                 "inactive: hold the last, zero, or damping", choices=SAFE_ACTIONS),
+        RosParam("controller_loss_timeout", 10.0, "lockstep: how long sim time stays "
+                 "paused for a controller that gave no effort within effort_timeout before "
+                 "the run ends (state controller_lost), s", 1e-3, 3600.0),
+        RosParam("safe_action", "hold", "torque of a joint whose controller is missing "
+                 "(realtime) or in conflict: hold the last, zero, or damping",
+                 choices=SAFE_ACTIONS),
         RosParam("damping_gain", 10.0, "damping safe action -gain * qdot, N m s/rad",
                  0.0, 1e6),
         RosParam("autostart", True, "start stepping once the graph is ready (else wait "

@@ -62,6 +62,17 @@ COLLECTOR_NODE = "run_collector"
 PACKAGE = "adaptive_joint_ctrl"
 
 
+# The plant's ``state`` in /diagnostics once its run is over: its steps all done (with
+# or without a safe action on the way), diverged, or ended because a controller stayed
+# away longer than ``controller_loss_timeout`` (lockstep).
+PLANT_FINISHED = "finished"
+PLANT_FINISHED_WITH_SAFE_ACTIONS = "finished_with_safe_actions"
+PLANT_DIVERGED = "diverged"
+PLANT_CONTROLLER_LOST = "controller_lost"
+PLANT_END_STATES = (PLANT_FINISHED, PLANT_FINISHED_WITH_SAFE_ACTIONS, PLANT_DIVERGED,
+                    PLANT_CONTROLLER_LOST)
+
+
 def controller_node_name(joint: str) -> str:
     """Node name of a joint's controller, as the params files and the bring-up use it."""
     return f"{joint}_controller"

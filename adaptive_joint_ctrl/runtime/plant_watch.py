@@ -108,9 +108,10 @@ class StateWatch:
         message = (f"no state on {self._sub.topic_name} for {silent:.1f} s (state_timeout): "
                    f"{gone}")
         if not self._diagnostics.warning:
+            # Once per silence: it may last (a finished plant publishes nothing more).
             self._diagnostics.count("state_timeouts")
+            self._node.get_logger().warning(message)
         self._diagnostics.set_warning(message)
-        self._diagnostics.warn_limited("state_timeout", message)
 
     def stop(self) -> None:
         self._node.destroy_timer(self._timer)

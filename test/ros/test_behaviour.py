@@ -297,15 +297,23 @@ def plant_system(context, executor, plant_changes=None, rogue=False):
 
 @pytest.mark.parametrize("action", ["zero", "damping", "hold"])
 def test_missing_controller_gets_the_safe_action(context, executor, action):
+    """Realtime: a joint without effort for effort_timeout gets the safe action, counted
+    and reported (lockstep pauses instead: test_lifecycle_time.py)."""
     nodes, harness = plant_system(context, executor, {
-        "effort_timeout": 0.05, "safe_action": action, "damping_gain": 7.0})
+        "effort_timeout": 0.05, "safe_action": action, "damping_gain": 7.0,
+        "timing_mode": "realtime"})
     plant = nodes[PLANT_NODE]
     assert plant.diagnostics.counters["effort_publisher_conflict"] == 0
     assert spin_until(executor, lambda: len(harness.applied) >= 20, 30.0)
+    # Out of the executor, not destroyed: a realtime state already queued for it would
+    # meet destroyed handles.
     executor.remove_node(nodes["elbow_controller"])
-    nodes["elbow_controller"].destroy_node()
-    assert spin_until(executor, lambda: plant.diagnostics.counters["effort_timeouts"] >= 3,
+    assert spin_until(executor, lambda: plant.diagnostics.counters["safe_actions"] >= 3,
                       30.0)
+    assert plant.diagnostics.counters["effort_timeouts"] == 1
+    level, message, values = plant.diagnostics.status_fields()
+    assert level == conversions.DIAG_ERROR and "/elbow_controller (elbow" in message
+    assert "/elbow_controller" in values["lost_controllers"]
     period = plant.period_ns
     last = (plant.stepper.step_index - 1) * period
     assert spin_until(executor, lambda: last in harness.applied and last in harness.states,
@@ -320,6 +328,13 @@ def test_missing_controller_gets_the_safe_action(context, executor, action):
         assert elbow == harness.applied[last - period]["elbow"]
         assert elbow != 0.0
     assert plant.diagnostics.counters["safe_actions"] >= 3
+    if action == "hold":
+        # A run with safe actions does not end "finished" as if nothing happened.
+        assert spin_until(executor, lambda: plant.finished, 30.0)
+        level, message, values = plant.diagnostics.status_fields()
+        assert values["state"] == "finished_with_safe_actions" and "safe actions" in message
+        assert level == conversions.DIAG_ERROR
+    nodes["elbow_controller"].destroy_node()
 
 
 def test_second_controller_for_a_joint_never_reaches_the_plant(context, executor):

@@ -17,7 +17,8 @@ from test_behaviour import JOINT, PERIOD_NS, REF, ControllerHarness, drive
 from adaptive_joint_ctrl.bringup.run import activate_managed_node, call_service
 from adaptive_joint_ctrl.core.law import JointSample
 from adaptive_joint_ctrl.core.scenario import load_scenario
-from adaptive_joint_ctrl.interface import topics
+from adaptive_joint_ctrl.core.simulation import simulate
+from adaptive_joint_ctrl.interface import conversions, topics
 from adaptive_joint_ctrl.interface.params_files import controller_values
 from adaptive_joint_ctrl.interface.topics import PLANT_NODE
 from adaptive_joint_ctrl.nodes.joint_controller import JointControllerNode
@@ -43,15 +44,17 @@ def test_a_managed_controller_waits_unconfigured_until_activated(context, execut
 
 
 def test_a_deactivation_inside_a_lockstep_run(context, executor):
-    """While inactive the shoulder publishes no effort and the plant applies its safe
-    action; reactivated, it answers again, reports the gap, and the run completes."""
+    """While the shoulder is inactive the plant pauses sim time, names it in an error and
+    republishes the awaited state; reactivated, the shoulder answers it and the run goes
+    on: no step without its effort, the offline run's efforts."""
     scenario = load_scenario("sim1_p1", {"timing.duration_s": 0.4})
-    nodes = scenario_nodes(scenario, context, {PLANT_NODE: {"effort_timeout": 0.01}})
+    nodes = scenario_nodes(scenario, context, {PLANT_NODE: {
+        "effort_timeout": 0.01, "state_resend_period": 0.05}})
     plant, shoulder = nodes[PLANT_NODE], nodes["shoulder_controller"]
     listener = Node("effort_listener", context=context)
-    stamps: list[int] = []
+    efforts: dict[int, float] = {}
     subscription(listener, topics.effort(JOINT),
-                 lambda m: stamps.append(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec))
+                 lambda m: efforts.__setitem__(*conversions.parse_effort(m, JOINT)))
     client = Node("lifecycle_client", context=context)
     change = client.create_client(ChangeState, "/shoulder_controller/change_state")
     for node in (*nodes.values(), listener, client):
@@ -64,15 +67,25 @@ def test_a_deactivation_inside_a_lockstep_run(context, executor):
 
     assert spin_until(executor, lambda: plant.stepper.step_index >= 100, 60.0)
     transition(Transition.TRANSITION_DEACTIVATE)
-    assert spin_until(executor, lambda: plant.diagnostics.counters["safe_actions"] >= 5, 60.0)
+    assert spin_until(executor, lambda: plant.diagnostics.counters["effort_timeouts"] == 1,
+                      60.0)
+    paused_at = plant.stepper.step_index
+    level, message, _ = plant.diagnostics.status_fields()
+    assert level == conversions.DIAG_ERROR and "sim time paused" in message
+    assert "/shoulder_controller (shoulder)" in message
+    spin_until(executor, lambda: False, 0.2)  # paused: no step however long it waits
+    assert plant.stepper.step_index == paused_at
     transition(Transition.TRANSITION_ACTIVATE)
     assert spin_until(executor, lambda: plant.finished, 60.0)
     n = scenario.timing.n_steps
-    safe = plant.diagnostics.counters["safe_actions"]
-    assert plant.stepper.step_index == n and safe >= 5
-    assert spin_until(executor, lambda: len(stamps) == n - safe, 10.0), (len(stamps), n, safe)
-    assert shoulder.diagnostics.counters["stamp_gaps"] == 1
-    assert nodes["elbow_controller"].diagnostics.counters["stamp_gaps"] == 0
+    assert plant.stepper.step_index == n
+    assert plant.diagnostics.counters["safe_actions"] == 0
+    assert spin_until(executor, lambda: len(efforts) == n, 10.0), (len(efforts), n)
+    assert shoulder.diagnostics.counters["stamp_gaps"] == 0
+    offline = simulate(scenario).effort[:, 0]
+    assert [efforts[k * PERIOD_NS] for k in range(n)] == list(offline)
+    assert plant.diagnostics.status_fields()[2]["state"] == "finished"
+    assert plant.diagnostics.status_fields()[0] == conversions.DIAG_ERROR
 
 
 def test_the_period_is_checked_against_the_stamps(context, executor):

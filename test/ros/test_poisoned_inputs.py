@@ -186,3 +186,39 @@ def test_a_future_stamp_is_refused_and_the_lockstep_run_stays_the_offline_run(
     assert plant.diagnostics.counters["safe_actions"] == 0
     online, offline = result_from_record(collector.record, scenario), simulate(scenario)
     assert (online.effort == offline.effort).all() and (online.theta == offline.theta).all()
+
+
+def test_a_future_stamp_in_a_realtime_run_is_refused_and_the_controller_keeps_answering(
+        context, executor):
+    """Realtime, in one process: the 3.5 s stamp at plant time 1 s used to be taken as the
+    controller's time, which then held its effort until 3.5 s and the arm diverged."""
+    scenario = load_scenario("sim1_p3", {"timing.duration_s": 1.6})
+    nodes = scenario_nodes(scenario, context, {PLANT_NODE: {"timing_mode": "realtime"}})
+    rogue = Node("future_states", context=context)
+    pub = publisher(rogue, topics.joint_state(JOINT))
+    for node in (*nodes.values(), rogue):
+        executor.add_node(node)
+    plant, shoulder = nodes[PLANT_NODE], nodes[controller_node_name(JOINT)]
+    assert spin_until(executor, lambda: plant.stepper.step_index >= 1000
+                      and pub.get_subscription_count() > 0, 60.0)
+    pub.publish(conversions.joint_state_msg(3_500_000_000, [JOINT], [0.0], [0.0]))
+    answered = shoulder.diagnostics.counters["steps"]
+    assert spin_until(executor, lambda: plant.finished, 60.0)
+    assert shoulder.diagnostics.counters["future_stamp"] >= 1
+    assert plant.diagnostics.status_fields()[2]["state"] == "finished"
+    # It answered on after the bad stamp, up to the run's last steps.
+    assert shoulder.diagnostics.counters["steps"] > answered + 100
+    assert shoulder._last_stamp_ns >= (scenario.timing.n_steps - 50) * PERIOD_NS
+
+
+def test_a_diverged_run_leaves_the_plant_at_error(context, executor):
+    scenario = load_scenario("sim1_p1", {"timing.control_period_s": 0.01,
+                                         "timing.duration_s": 0.5})
+    nodes = scenario_nodes(scenario, context)
+    for node in nodes.values():
+        executor.add_node(node)
+    plant = nodes[PLANT_NODE]
+    assert spin_until(executor, lambda: plant.finished, 60.0)
+    level, message, values = plant.diagnostics.status_fields()
+    assert values["state"] == "diverged" and level == conversions.DIAG_ERROR
+    assert "diverged at 0.07 s" in message

@@ -1,7 +1,7 @@
 """Processes under signals and faults: a node stopped by repeated signals, the bring-up
 stopped by SIGTERM or SIGKILL (no process left, the bag closed), a killed recorder (its
-bag reindexed), an unexpected divergence and a safe action in lockstep, each with its
-exit status. Real processes; every wait bounded."""
+bag reindexed), an unexpected divergence and a controller stopped in lockstep, each with
+its exit status. Real processes; every wait bounded."""
 
 from __future__ import annotations
 
@@ -256,7 +256,15 @@ def test_an_unexpected_divergence_exits_5(domain_id, tmp_path: Path):
     assert (tmp_path / "out" / "metrics.json").exists()
 
 
-def test_a_safe_action_in_lockstep_exits_6(domain_id, tmp_path: Path):
+def test_a_stopped_controller_pauses_a_lockstep_run_which_fails_but_stays_exact(
+        domain_id, tmp_path: Path):
+    """A controller stopped past effort_timeout: the plant pauses sim time and names it;
+    resumed, the run goes on to the offline run's numbers, and fails with exit 3 (it used
+    to take a safe action per effort_timeout: a crawl, and another run)."""
+    from adaptive_joint_ctrl.core.scenario import load_scenario
+    from adaptive_joint_ctrl.core.simulation import simulate
+    from adaptive_joint_ctrl.output.run_files import write_run_outputs
+
     out = tmp_path / "run"
     # Long enough that the stop lands mid-run: the first chunk is out after ~550 steps.
     run = start_run(out, duration="3")
@@ -279,8 +287,13 @@ def test_a_safe_action_in_lockstep_exits_6(domain_id, tmp_path: Path):
         if run.poll() is None:
             os.killpg(run.pid, signal.SIGKILL)
             run.wait()
-    assert run.returncode == ExitStatus.SAFE_ACTION, stdout.decode() + stderr.decode()
-    assert "the plant applied its safe action" in stdout.decode()
+    text = stdout.decode() + stderr.decode()
+    assert run.returncode == ExitStatus.NODE_FAILED, text
+    assert "/shoulder_controller (shoulder)" in text and "paused sim time" in text
+    assert "sim time paused" in (out / "logs" / "plant_sim.log").read_text()
+    offline = write_run_outputs(simulate(load_scenario("sim1_p1", {"timing.duration_s": 3.0})),
+                                tmp_path / "offline")
+    assert (out / "timeseries.csv").read_bytes() == offline["timeseries"].read_bytes()
 
 
 if __name__ == "__main__":

@@ -1,0 +1,179 @@
+"""Nodes lost mid-run, with real processes started by hand as docs/ros_interface.md says
+(and one bring-up): a SIGKILLed controller in lockstep pauses sim time and, past
+``controller_loss_timeout``, ends the run (never a crawl of one step per timeout); in
+realtime it gets the safe action, named and counted; a SIGKILLed plant leaves its
+controllers saying so; a controller SIGSTOPped for 2 s in a realtime bring-up fails the
+run. Every wait is bounded; the /diagnostics are read by a node of the test."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+from rclpy.node import Node
+
+from adaptive_joint_ctrl.bringup.supervision import executable
+from adaptive_joint_ctrl.interface import conversions, topics
+from adaptive_joint_ctrl.output.exit_status import ExitStatus
+from adaptive_joint_ctrl.runtime.endpoints import subscription
+from adaptive_joint_ctrl.testing import spin_until
+
+pytestmark = pytest.mark.skipif(executable("plant_sim") is None,
+                                reason="executables not installed (pip install -e .)")
+
+# Levels as /diagnostics carries them (parse_diagnostics gives ints).
+ERROR, WARN = ord(conversions.DIAG_ERROR), ord(conversions.DIAG_WARN)
+# The slow motion: on a loaded 2-core machine a realtime sim1_p1 can miss so many
+# deadlines at its start that it diverges (docs/performance.md).
+PARAMS = Path(__file__).resolve().parents[2] / "config" / "params" / "sim1_p3.yaml"
+
+
+class Diagnostics(Node):
+    """The newest status of every node on /diagnostics: (level, message, values)."""
+
+    def __init__(self, context) -> None:
+        super().__init__("diagnostics_reader", context=context)
+        self.status: dict[str, tuple[int, str, dict[str, str]]] = {}
+        subscription(self, topics.DIAGNOSTICS, self._take)
+
+    def _take(self, msg) -> None:
+        self.status.update(conversions.parse_diagnostics(msg))
+
+    def value(self, node: str, key: str, default: str = "") -> str:
+        return self.status.get(f"/{node}", (0, "", {}))[2].get(key, default)
+
+    def level(self, node: str) -> int:
+        return self.status.get(f"/{node}", (-1, "", {}))[0]
+
+
+def start(name: str, tmp_path: Path, *parameters: str) -> subprocess.Popen:
+    """A node started by hand from the scenario's params file, its log in ``tmp_path``."""
+    exe, node = {"plant": ("plant_sim", "plant_sim"),
+                 "generator": ("reference_generator", "reference_generator"),
+                 "shoulder": ("joint_controller", "shoulder_controller"),
+                 "elbow": ("joint_controller", "elbow_controller")}[name]
+    log = open(tmp_path / f"{name}.log", "w", encoding="utf-8")  # noqa: SIM115
+    command = [executable(exe), "--ros-args", "-r", f"__node:={node}", "--params-file",
+               str(PARAMS), *(arg for p in parameters for arg in ("-p", p))]
+    return subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT)
+
+
+class Arm:
+    """The four processes of ``sim1_p3``, stopped (SIGINT, then SIGKILL) on the way out."""
+
+    def __init__(self, tmp_path: Path, *plant: str) -> None:
+        self.tmp_path = tmp_path
+        self.processes = {name: start(name, tmp_path, *(plant if name == "plant" else ()))
+                          for name in ("generator", "shoulder", "elbow", "plant")}
+
+    def log(self, name: str) -> str:
+        return (self.tmp_path / f"{name}.log").read_text(errors="replace")
+
+    def __enter__(self) -> Arm:
+        return self
+
+    def __exit__(self, *_exc) -> None:
+        for process in self.processes.values():
+            if process.poll() is None:
+                process.send_signal(signal.SIGINT)
+        for process in self.processes.values():
+            try:
+                process.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+
+
+def stepping(diagnostics: Diagnostics, steps: int):
+    return lambda: int(diagnostics.value("plant_sim", "steps", "0")) >= steps
+
+
+def test_lockstep_a_killed_controller_pauses_sim_time_then_ends_the_run(
+        domain_id, context, executor, tmp_path):
+    """The issue's case: the plant used to step once per effort_timeout for ~39 min."""
+    diagnostics = Diagnostics(context)
+    executor.add_node(diagnostics)
+    with Arm(tmp_path, "duration:=30.0", "effort_timeout:=0.3",
+             "controller_loss_timeout:=1.5") as arm:
+        assert spin_until(executor, stepping(diagnostics, 300), 60.0), arm.log("plant")
+        arm.processes["shoulder"].kill()
+        assert spin_until(executor, lambda: diagnostics.value(
+            "plant_sim", "state") == "controller_lost", 20.0), arm.log("plant")
+        level, message, values = diagnostics.status["/plant_sim"]
+        assert level == ERROR, message
+        assert "/shoulder_controller (shoulder" in message
+        assert int(values["effort_timeouts"]) == 1 and values["safe_actions"] == "0"
+        log = arm.log("plant")
+        assert "no effort from /shoulder_controller (shoulder" in log
+        assert "sim time paused" in log and "controller_loss_timeout" in log
+        # Paused, not crawling: the run ended at the step it waited for.
+        assert int(values["final_step"]) == int(values["steps"])
+
+
+def test_realtime_a_killed_controller_gets_the_safe_action_and_a_killed_plant_is_seen(
+        domain_id, context, executor, tmp_path):
+    diagnostics = Diagnostics(context)
+    executor.add_node(diagnostics)
+    with Arm(tmp_path, "timing_mode:=realtime", "duration:=30.0",
+             "effort_timeout:=0.2") as arm:
+        assert spin_until(executor, stepping(diagnostics, 300), 60.0), arm.log("plant")
+        arm.processes["shoulder"].kill()
+        assert spin_until(executor, lambda: int(diagnostics.value(
+            "plant_sim", "safe_actions", "0")) > 100, 20.0), arm.log("plant")
+        level, message, values = diagnostics.status["/plant_sim"]
+        assert level == ERROR, message
+        assert values["effort_timeouts"] == "1"
+        assert "/shoulder_controller" in values["lost_controllers"]
+        assert "no effort from /shoulder_controller (shoulder" in arm.log("plant")
+        # The plant killed: its controllers say so after state_timeout (2 s).
+        arm.processes["plant"].kill()
+        assert spin_until(executor, lambda: diagnostics.level(
+            "elbow_controller") == WARN and "no state on /elbow/joint_state"
+            in diagnostics.status["/elbow_controller"][1], 20.0), arm.log("elbow")
+        assert "no state on /elbow/joint_state" in arm.log("elbow")
+
+
+def wait_for(condition, timeout_s: float) -> bool:
+    """Poll ``condition`` every 50 ms until it holds or ``timeout_s`` passes."""
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.05)
+    return True
+
+
+def test_a_controller_stopped_2_s_in_a_realtime_bring_up_fails_the_run(domain_id, tmp_path):
+    """The issue's case: a silent hold, then divergence at 2.48 s, and exit 0."""
+    from test_process_faults import group_members
+
+    out = tmp_path / "run"
+    run = subprocess.Popen([executable("adaptive-joint-run"), "sim1_p3", "--duration", "4",
+                            "--timing-mode", "realtime", "--no-bag", "--out", str(out)],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                           start_new_session=True)
+    try:
+        log = out / "logs" / "plant_sim.log"
+        assert wait_for(lambda: log.exists() and "graph ready" in log.read_text(), 60.0)
+        controller = [pid for pid in group_members(run.pid) if b"__node:=shoulder_controller"
+                      in Path(f"/proc/{pid}/cmdline").read_bytes()]
+        assert len(controller) == 1
+        os.kill(controller[0], signal.SIGSTOP)
+        try:
+            # effort_timeout is 1 s: reported by then, and stopped 2 s in all.
+            assert wait_for(lambda: "no effort from" in log.read_text(), 10.0)
+            time.sleep(1.0)
+        finally:
+            os.kill(controller[0], signal.SIGCONT)
+        stdout, stderr = run.communicate(timeout=120)
+    finally:
+        if run.poll() is None:
+            os.killpg(run.pid, signal.SIGKILL)
+            run.wait()
+    text = stdout.decode() + stderr.decode()
+    assert run.returncode == ExitStatus.NODE_FAILED, text
+    assert "/shoulder_controller (shoulder" in text and "safe action" in text
