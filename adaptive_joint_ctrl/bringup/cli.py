@@ -18,7 +18,13 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from adaptive_joint_ctrl.bringup.run import BringUp, Interrupted, NodeLost, RecordIncomplete
+from adaptive_joint_ctrl.bringup.run import (
+    BringUp,
+    CrossTalk,
+    Interrupted,
+    NodeLost,
+    RecordIncomplete,
+)
 from adaptive_joint_ctrl.core.scenario import load_scenario
 from adaptive_joint_ctrl.output.exit_status import (
     ExitStatus,
@@ -148,6 +154,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{PROG}: stopped by {signal_name(interrupted.signum)}; every process "
               "stopped", file=sys.stderr)
         return signal_status(interrupted.signum)
+    except CrossTalk as error:
+        print(f"{PROG}: refused: {error}", file=sys.stderr)
+        return _failed(ExitStatus.REFUSED)
     except NodeLost as error:
         print(f"{PROG}: {error}", file=sys.stderr)
         return _failed(ExitStatus.NODE_FAILED)

@@ -10,7 +10,9 @@ and rebuilds a ``SimulationResult`` from the messages. See docs/ros_interface.md
 
 from __future__ import annotations
 
+import os
 import time
+from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
@@ -39,7 +41,7 @@ from adaptive_joint_ctrl.core.simulation import SimulationResult
 from adaptive_joint_ctrl.interface import topics
 from adaptive_joint_ctrl.interface.params_files import write_params_file
 from adaptive_joint_ctrl.interface.system import NodeLaunch
-from adaptive_joint_ctrl.interface.topics import RECORDER_NODE
+from adaptive_joint_ctrl.interface.topics import COLLECTOR_NODE, RECORDER_NODE
 from adaptive_joint_ctrl.nodes.bag_record import MATCHED_LINE
 from adaptive_joint_ctrl.runtime import scheduling
 from adaptive_joint_ctrl.runtime.node_process import release_context
@@ -51,12 +53,20 @@ RECORD_STALL_S = 10.0
 # The bound of the wait for every node's /diagnostics after the plant's end, s: two of
 # their publication periods (NodeDiagnostics).
 FINAL_DIAGNOSTICS_WAIT_S = 2.0
+# How often the waits look for another system on the run's names, s: a graph query per
+# topic of the run.
+CROSS_TALK_CHECK_S = 0.5
 
 
 
 
 class NodeLost(RuntimeError):
     """A node of the run exited, or never did its part in time."""
+
+
+class CrossTalk(RuntimeError):
+    """Another system on the run's domain and namespace: its nodes carry the run's names,
+    or it publishes on the run's topics, so the two would mix their traffic."""
 
 
 class RecordIncomplete(RuntimeError):
@@ -217,6 +227,9 @@ class BringUp:
         self._child_env: dict[str, str] | None = None
         self.exit_codes: dict[str, int | None] = {}
         self.record: RunRecord | None = None
+        self._collector: RunCollector | None = None
+        self._own_nodes: set[str] = set()
+        self._cross_talk_at = 0.0
 
     def scheduling_note(self) -> str:
         """What a realtime run under SCHED_FIFO with a bag risks; empty otherwise."""
@@ -262,6 +275,10 @@ class BringUp:
         extra = 1 + (1 if bag_exe else 0)
         nodes = system_nodes(self.scenario, self.timing_mode, extra, self.realtime_priority)
         commands = system_commands(nodes, params_file, self.namespace)
+        self._collector = collector
+        self._own_nodes = {name for name, _ in commands} | {COLLECTOR_NODE}
+        if bag_exe:
+            self._own_nodes.add(RECORDER_NODE)
         # All at once: each new participant was seen ~3 s after the one before, one
         # announcement period of Fast DDS, so starting them one by one cost ~3 s a node.
         # The recorder with them: it subscribes to each topic once that has a publisher.
@@ -287,6 +304,9 @@ class BringUp:
             self._wait_for_recorder(executor, collector)
         self._spin_until(executor, collector.start_client.service_is_ready, 30.0,
                          "the plant's ~/start service")
+        # Every node of the run is in the graph: another system on its names is there too
+        # by now, and the run is refused before its first step (later, it fails).
+        self._check_cross_talk(force=True)
         if call_trigger(executor, collector.start_client, attempts=5) is None:
             raise NodeLost("the plant did not answer ~/start (5 calls)")
         self._spin_until(executor, lambda: collector.record.plant_state != "",
@@ -379,10 +399,45 @@ class BringUp:
                                        f"{detail()}")
             executor.spin_once(timeout_sec=CHILD_CHECK_S)
 
+    def cross_talk(self) -> list[str]:
+        """What of another system shares the run's names: nodes of the run's names in its
+        namespace beyond its own one each, and topics of the run with more than one
+        publisher (each of them has exactly one: the plant, a controller, the generator)."""
+        collector = self._collector
+        ns = self.namespace or "/"
+        names = Counter(name for name, namespace in collector.get_node_names_and_namespaces()
+                        if namespace == ns and name in self._own_nodes)
+        found = [f"{count} nodes named {topics.node_full_name(name, self.namespace)}"
+                 for name, count in sorted(names.items()) if count > 1]
+        for topic in recorded_topics(self.scenario.joint_names, self.namespace):
+            if topic == topics.DIAGNOSTICS.name:
+                continue
+            publishers = collector.get_publishers_info_by_topic(topic)
+            if len(publishers) > 1:
+                nodes = sorted(f"{topics.node_full_name(i.node_name, i.node_namespace)}"
+                               for i in publishers)
+                found.append(f"{len(publishers)} publishers on {topic} ({', '.join(nodes)})")
+        return found
+
+    def _check_cross_talk(self, force: bool = False) -> None:
+        now = time.monotonic()
+        if self._collector is None or (not force and now - self._cross_talk_at
+                                       < CROSS_TALK_CHECK_S):
+            return
+        self._cross_talk_at = now
+        found = self.cross_talk()
+        if found:
+            domain = os.environ.get("ROS_DOMAIN_ID", "0")
+            raise CrossTalk(
+                f"another system runs in namespace {self.namespace or '/'} on "
+                f"ROS_DOMAIN_ID {domain}: {'; '.join(found)}; the runs would mix their "
+                "traffic (give each its own --namespace)")
+
     def _check_children(self, what: str) -> None:
         signum = self.stop_signal()
         if signum is not None:
             raise Interrupted(signum)
+        self._check_cross_talk()
         dead = [c.name for c in self.children if c.process.poll() is not None]
         if dead:
             raise NodeLost(f"{dead} exited while waiting for {what}; see "
