@@ -209,7 +209,8 @@ def _replay_into_a_namespaced_controller(bag, scenario, context, executor):
         executor.add_node(node)
     executor.spin_until_future_complete(player.done, timeout_sec=120.0)
     n = scenario.timing.n_steps
-    assert spin_until(executor, lambda: len(got) >= n, 10.0), (len(got), controller.diagnostics.counters.as_dict(), player.missed_replies)
+    assert spin_until(executor, lambda: len(got) >= n, 10.0), (
+        len(got), controller.diagnostics.counters.as_dict(), player.missed_replies)
     assert player.missed_replies == 0
     recorded = read_messages(bag, [effort])[effort]
     by_stamp = {stamp_ns(m): m.effort[0] for _, m in recorded}
