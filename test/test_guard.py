@@ -85,6 +85,13 @@ def test_a_step_whose_state_or_effort_would_leave_the_bounds_is_refused():
     assert guarded_compute(law, sample(0, qd=math.nan), DT, BOUNDS).kind == NON_FINITE
 
 
+def test_the_speed_bounds_are_the_plant_s_divergence_speed():
+    from adaptive_joint_ctrl.core.guard import PLANT_DIVERGENCE_SPEED_RAD_S
+    from plant_sim.stepper import DIVERGENCE_SPEED_RAD_S
+
+    assert PLANT_DIVERGENCE_SPEED_RAD_S == DIVERGENCE_SPEED_RAD_S == BOUNDS.velocity
+
+
 def test_the_bounds_are_parameters_with_their_defaults():
     specs = {s.name: s for s in bounds_specs()}
     assert set(specs) == {f"bounds.{n}" for n in StepBounds.__dataclass_fields__}
@@ -125,3 +132,27 @@ def test_any_input_gives_a_finite_bounded_effort_or_none(law_type, limit, values
                                              "shoulder")
         assert math.isfinite(effort) and abs(effort) <= bound
         assert all(math.isfinite(v) for v in state_of(law))
+
+
+@settings(max_examples=150, deadline=None)
+@given(values=st.lists(WIDE, min_size=10, max_size=10))
+def test_computed_torque_gives_a_finite_bounded_effort_or_none(values):
+    """The same property for the computed-torque controller, which sees the whole arm."""
+    from adaptive_joint_ctrl.core.computed_torque import ComputedTorqueController, JointGains
+    from adaptive_joint_ctrl.core.guard import arm_refusal
+    from adaptive_joint_ctrl.core.reference import ReferenceSample
+    from plant_sim.model import PlantConditions
+    from plant_sim.models import build_arm_model
+
+    names = ("shoulder", "elbow")
+    model = build_arm_model("puma560_2link", names, {}, (0.0, 0.0, 0.0), False)
+    controller = ComputedTorqueController(model, [JointGains(), JointGains()],
+                                          lambda _t: PlantConditions(10.0, 1.0))
+    q, qd = values[0:2], values[2:4]
+    refs = [ReferenceSample(*values[4:7]), ReferenceSample(*values[7:10])]
+    if arm_refusal(q, qd, refs, None, BOUNDS, names) is not None:
+        return
+    outputs = controller.compute(0.0, q, qd, refs, DT)
+    if arm_refusal(q, qd, refs, outputs, BOUNDS, names) is None:
+        assert all(math.isfinite(o.effort) and abs(o.effort) <= BOUNDS.effort
+                   for o in outputs)

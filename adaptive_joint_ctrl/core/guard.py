@@ -10,7 +10,7 @@ The offline runner calls ``compute`` (propose and commit at once, the same arith
 so its numbers do not depend on the guard.
 
 The bounds catch what no plant produces, not divergence: the plant declares a run
-diverged at ``DIVERGENCE_SPEED_RAD_S``, and the defaults sit above what every shipped
+diverged at ``DIVERGENCE_SPEED_RAD_S`` (1e3 rad/s), and the defaults sit above what every shipped
 scenario reaches before that (docs/reliability.md).
 """
 
@@ -24,12 +24,14 @@ from typing import NamedTuple, Protocol
 from adaptive_joint_ctrl.core.law import JointSample, LawOutput, LawStep
 from adaptive_joint_ctrl.core.params import ParameterSpec
 from adaptive_joint_ctrl.core.reference import ReferenceSample
-from plant_sim.stepper import DIVERGENCE_SPEED_RAD_S
 
 NON_FINITE = "non_finite"
 IMPLAUSIBLE = "implausible"
 # Largest value a bound parameter takes: beyond it products of two bounded values overflow.
 MAX_BOUND = 1e150
+# plant_sim.stepper.DIVERGENCE_SPEED_RAD_S (a test keeps them equal), not imported: the
+# stepper brings numpy, and so its thread pool, into every process that reads parameters.
+PLANT_DIVERGENCE_SPEED_RAD_S = 1e3
 
 
 @dataclass(frozen=True)
@@ -55,9 +57,9 @@ class StepBounds:
     """
 
     position: float = 1e3
-    velocity: float = DIVERGENCE_SPEED_RAD_S
+    velocity: float = PLANT_DIVERGENCE_SPEED_RAD_S
     reference_position: float = 1e3
-    reference_velocity: float = DIVERGENCE_SPEED_RAD_S
+    reference_velocity: float = PLANT_DIVERGENCE_SPEED_RAD_S
     reference_acceleration: float = 1e4
     effort: float = 1e12
     law_state: float = 1e9

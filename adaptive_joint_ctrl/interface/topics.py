@@ -102,18 +102,19 @@ STREAM_DEPTH = 1000
 
 @dataclass(frozen=True)
 class Qos:
-    """A reliable keep-last profile: its depth, and whether it is transient-local;
-    ``depth_note`` says where a writer's depth is set otherwise."""
+    """A keep-last profile, reliable unless ``best_effort``: its depth, and whether it is
+    transient-local; ``depth_note`` says where a writer's depth is set otherwise."""
 
     depth: int
     transient_local: bool = False
     depth_note: str = ""
+    best_effort: bool = False
 
     def describe(self) -> str:
         """For the docs: ``reliable, keep-last 10, volatile``."""
         durability = "transient-local" if self.transient_local else "volatile"
         depth = self.depth_note or f"keep-last {self.depth}"
-        return f"reliable, {depth}, {durability}"
+        return f"{'best-effort' if self.best_effort else 'reliable'}, {depth}, {durability}"
 
 
 CONTROL_LOOP = Qos(CONTROL_LOOP_DEPTH)
@@ -122,6 +123,10 @@ TELEMETRY = Qos(TELEMETRY_DEPTH, depth_note=f"keep-last {TELEMETRY_DEPTH} (`reco
 STREAM = Qos(STREAM_DEPTH, transient_local=True, depth_note=(
     "keep-last: the generator its horizon's chunks (52), a reader 1000"))
 DEFAULT = Qos(10)
+# A controller's reader of its plant's clock: only the newest sample matters, and a
+# best-effort reader never holds the writer back, even in a stopped process (rclpy's own
+# /clock reader is best-effort too).
+CLOCK_INPUT = Qos(1, best_effort=True)
 
 
 # --- topics ----------------------------------------------------------------------------

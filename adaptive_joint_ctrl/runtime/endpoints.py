@@ -19,7 +19,8 @@ def qos_profile(qos: Qos, depth: int | None = None) -> QoSProfile:
     ``record_depth``, a collector that keeps a whole run)."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST,
                       depth=qos.depth if depth is None else depth,
-                      reliability=ReliabilityPolicy.RELIABLE,
+                      reliability=(ReliabilityPolicy.BEST_EFFORT if qos.best_effort
+                                   else ReliabilityPolicy.RELIABLE),
                       durability=(DurabilityPolicy.TRANSIENT_LOCAL if qos.transient_local
                                   else DurabilityPolicy.VOLATILE))
 

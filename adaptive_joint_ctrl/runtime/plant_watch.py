@@ -40,7 +40,7 @@ class PlantClock:
         self.lead_ns = lead_ns
         self._data: bytes | None = None
         self._ns: int | None = None
-        self.subscription = subscription(node, topics.CLOCK, self._take, topics.CONTROL_INPUT,
+        self.subscription = subscription(node, topics.CLOCK, self._take, topics.CLOCK_INPUT,
                                          raw=True)
 
     def _take(self, data: bytes) -> None:

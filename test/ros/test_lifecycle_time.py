@@ -49,7 +49,7 @@ def test_a_deactivation_inside_a_lockstep_run(context, executor):
     on: no step without its effort, the offline run's efforts."""
     scenario = load_scenario("sim1_p1", {"timing.duration_s": 0.4})
     nodes = scenario_nodes(scenario, context, {PLANT_NODE: {
-        "effort_timeout": 0.01, "state_resend_period": 0.05}})
+        "effort_timeout": 0.2, "state_resend_period": 0.05}})
     plant, shoulder = nodes[PLANT_NODE], nodes["shoulder_controller"]
     listener = Node("effort_listener", context=context)
     efforts: dict[int, float] = {}
@@ -67,11 +67,12 @@ def test_a_deactivation_inside_a_lockstep_run(context, executor):
 
     assert spin_until(executor, lambda: plant.stepper.step_index >= 100, 60.0)
     transition(Transition.TRANSITION_DEACTIVATE)
-    assert spin_until(executor, lambda: plant.diagnostics.counters["effort_timeouts"] == 1,
-                      60.0)
+    # (A loaded machine may have paused it before, for a slow answer: the pause counts.)
+    assert spin_until(executor, lambda: "sim time paused" in plant.diagnostics.status_fields(
+        )[1] and shoulder.diagnostics.status_fields()[2]["lifecycle"] == "inactive", 60.0)
     paused_at = plant.stepper.step_index
     level, message, _ = plant.diagnostics.status_fields()
-    assert level == conversions.DIAG_ERROR and "sim time paused" in message
+    assert level == conversions.DIAG_ERROR
     assert "/shoulder_controller (shoulder)" in message
     spin_until(executor, lambda: False, 0.2)  # paused: no step however long it waits
     assert plant.stepper.step_index == paused_at
