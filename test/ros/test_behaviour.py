@@ -387,8 +387,13 @@ def test_plant_reset_and_effort_limit_counters(context, executor):
     future = client.call_async(Trigger.Request())
     executor.spin_until_future_complete(future, timeout_sec=10.0)
     assert future.done() and future.result().success
-    assert plant.stepper.step_index == 0
-    assert plant.stepper.state == plant.stepper.initial_state
+    assert plant.diagnostics.counters["resets"] == 1 and plant.stepper.step_index < 300
+    # The controllers follow the plant's clock back (their stamps would be stale else)
+    # and the run goes on from the initial state.
+    shoulder = nodes["shoulder_controller"]
+    assert spin_until(executor, lambda: shoulder.diagnostics.counters["resyncs"] == 1
+                      and plant.stepper.step_index >= 50, 30.0)
+    assert harness.states[0].positions == tuple(plant.stepper.initial_state[:2])
 
 
 @pytest.mark.parametrize("controller_type", sorted(law_types()))

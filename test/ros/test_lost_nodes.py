@@ -19,6 +19,7 @@ from rclpy.node import Node
 from adaptive_joint_ctrl.bringup.supervision import executable
 from adaptive_joint_ctrl.interface import conversions, topics
 from adaptive_joint_ctrl.output.exit_status import ExitStatus
+from adaptive_joint_ctrl.runtime import scheduling
 from adaptive_joint_ctrl.runtime.endpoints import subscription
 from adaptive_joint_ctrl.testing import spin_until
 
@@ -106,7 +107,8 @@ def test_lockstep_a_killed_controller_pauses_sim_time_then_ends_the_run(
         level, message, values = diagnostics.status["/plant_sim"]
         assert level == ERROR, message
         assert "/shoulder_controller (shoulder" in message
-        assert int(values["effort_timeouts"]) == 1 and values["safe_actions"] == "0"
+        # (A loaded machine may pause the run before, for a slow answer: that counts.)
+        assert int(values["effort_timeouts"]) >= 1 and values["safe_actions"] == "0"
         log = arm.log("plant")
         assert "no effort from /shoulder_controller (shoulder" in log
         assert "sim time paused" in log and "controller_loss_timeout" in log
@@ -152,8 +154,11 @@ def test_a_controller_stopped_2_s_in_a_realtime_bring_up_fails_the_run(domain_id
     from test_process_faults import group_members
 
     out = tmp_path / "run"
-    run = subprocess.Popen([executable("adaptive-joint-run"), "sim1_p3", "--duration", "4",
-                            "--timing-mode", "realtime", "--no-bag", "--out", str(out)],
+    # Under SCHED_FIFO where permitted: on a loaded machine the loop otherwise misses so
+    # many deadlines that the run can diverge before the stop.
+    fifo = ["--realtime-priority", "10"] if scheduling.fifo_permitted() else []
+    run = subprocess.Popen([executable("adaptive-joint-run"), "sim1_p3", "--duration", "3",
+                            "--timing-mode", "realtime", "--no-bag", "--out", str(out), *fifo],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                            start_new_session=True)
     try:

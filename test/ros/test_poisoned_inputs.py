@@ -92,26 +92,21 @@ def level(node) -> int:
 
 
 @pytest.mark.parametrize("law_type", LAW_TYPES)
-@pytest.mark.parametrize("bad", ["velocity", "position", "glitch"])
-def test_a_huge_state_gets_no_effort_and_leaves_the_law_as_it_was(
-        context, executor, law_type, bad):
+def test_huge_states_get_no_effort_and_leave_the_law_as_it_was(context, executor, law_type):
     node, harness = controller(context, executor, law_type)
-    q = [-1.0 + 1e-4 * k for k in range(8)]
-    for k in range(3):
-        assert send(executor, harness, node, k, q[k])
-    bad_state = {"velocity": (q[3], 1e300), "position": (1e300, 0.0),
-                 "glitch": (1e10, 0.0)}[bad]
-    assert not send(executor, harness, node, 3, *bad_state)
-    for k in range(4, 8):
-        assert send(executor, harness, node, k, q[k])
+    q = [-1.0 + 1e-4 * k for k in range(10)]
+    # Good states at 0 to 2, 4, 6, 8 and 9; velocity 1e300 at 3, position 1e300 at 5, a
+    # position glitch of 1e10 at 7.
+    bad = {3: (q[3], 1e300), 5: (1e300, 0.0), 7: (1e10, 0.0)}
+    for k in range(10):
+        assert send(executor, harness, node, k, *bad.get(k, (q[k], 0.0))) == (k not in bad)
     counters = node.diagnostics.counters
-    assert counters["implausible"] == 1 and counters["refused_steps"] == 1
+    assert counters["implausible"] == 3 and counters["refused_steps"] == 3
     assert level(node) == conversions.DIAG_ERROR
-    # The law as if the bad state had never come (the gap is stepped as one period).
+    # The law as if the bad states had never come (each gap is stepped as one period).
     law = node._build_law(node._law_values)
-    for k in (0, 1, 2, 4, 5, 6, 7):
-        ref = REF.sample(k * 1e-3)
-        expected = law.compute(JointSample(q[k], 0.0, *ref), 1e-3).effort
+    for k in (0, 1, 2, 4, 6, 8, 9):
+        expected = law.compute(JointSample(q[k], 0.0, *REF.sample(k * 1e-3)), 1e-3).effort
         assert harness.efforts[k * PERIOD_NS] == expected
         assert math.isfinite(expected) and abs(expected) < 1e4
 
