@@ -86,9 +86,9 @@ def test_lockstep_across_hosts_is_the_offline_run_byte_for_byte(hosts_reason, do
     # controllers' links, and the shoulder's adds 2 ms each way: reliable QoS resends what
     # was lost, and lockstep waits. The loss starts with the stepping: lost discovery
     # samples are resent on Fast DDS's own schedule, and once a controller's writer
-    # matched its readers only after the plant's effort_timeout (1 s), which then applied
-    # its safe action at step 0 (docs/deployment.md). No multicast: discovery by the
-    # hosts' addresses as static peers.
+    # matched its readers only after the plant's effort_timeout (1 s), which failed the
+    # run (docs/deployment.md). No multicast: discovery by the hosts' addresses as static
+    # peers.
     from adaptive_joint_ctrl.bags.bag_io import read_messages
 
     if nft_missing_reason():
@@ -117,12 +117,13 @@ PARTITION_S = 2.0
 PARTITION_DURATION_S = 0.5
 
 
-def test_a_partitioned_controller_host_gets_the_safe_action_and_the_loop_resumes(
+def test_a_partitioned_controller_host_pauses_the_run_and_the_loop_resumes(
         hosts_reason, domain_id, tmp_path):
     # The elbow's host is cut off for 2 s once the plant steps (its link down at the
-    # switch), then comes back. The lockstep plant applies its safe action to each step
-    # the elbow leaves unanswered past effort_timeout (1 s) and says so; the run then
-    # fails with exit status 6 (docs/reliability.md: a lockstep run never needs one).
+    # switch), then comes back. The lockstep plant pauses sim time once the elbow leaves
+    # a step unanswered past effort_timeout (1 s), and says so; when the host returns the
+    # elbow answers the republished state and the run goes on, and then fails with exit
+    # status 3, naming the elbow's controller (docs/reliability.md).
     from adaptive_joint_ctrl.bags.bag_io import read_messages, stamp_ns
 
     out = tmp_path / "run"
@@ -146,10 +147,12 @@ def test_a_partitioned_controller_host_gets_the_safe_action_and_the_loop_resumes
                                during=partition)
     assert restored_at, "the run ended before the link came back"
     assert not run.shared_memory, run.shared_memory
-    assert run.returncode == 6, run.output[-3000:]
-    assert "the plant applied its safe action" in run.stderr + run.stdout
+    assert run.returncode == 3, run.output[-3000:]
+    assert "paused sim time" in run.stderr + run.stdout
     plant_log = (out / "logs" / "plant_sim.log").read_text()
-    assert "no effort from ['elbow'] within effort_timeout" in plant_log, plant_log[-2000:]
+    assert "no effort from /elbow_controller (elbow) within effort_timeout" in plant_log, \
+        plant_log[-2000:]
+    assert "sim time goes on" in plant_log, plant_log[-2000:]
     # The loop resumed: the plant took every step, and the bag on its host holds each
     # step's state, applied effort and disturbance once.
     topics = ("/joint_states", "/applied_effort", "/disturbance")
