@@ -414,7 +414,9 @@ class BringUp:
                 continue
             publishers = collector.get_publishers_info_by_topic(topic)
             if len(publishers) > 1:
-                nodes = sorted(f"{topics.node_full_name(i.node_name, i.node_namespace)}"
+                # The graph can hold an endpoint before the name of its node.
+                nodes = sorted("a node not named yet" if i.node_name.startswith("_NODE_")
+                               else topics.node_full_name(i.node_name, i.node_namespace)
                                for i in publishers)
                 found.append(f"{len(publishers)} publishers on {topic} ({', '.join(nodes)})")
         return found

@@ -64,11 +64,13 @@ def start(name: str, tmp_path: Path, *parameters: str) -> subprocess.Popen:
 
 
 class Arm:
-    """The four processes of ``sim1_p3``, stopped (SIGINT, then SIGKILL) on the way out."""
+    """The four processes of ``sim1_p3``, stopped (SIGINT, then SIGKILL) on the way out;
+    ``loop`` parameters go to the plant and the controllers, ``plant`` to the plant."""
 
-    def __init__(self, tmp_path: Path, *plant: str) -> None:
+    def __init__(self, tmp_path: Path, *plant: str, loop: tuple[str, ...] = ()) -> None:
         self.tmp_path = tmp_path
-        self.processes = {name: start(name, tmp_path, *(plant if name == "plant" else ()))
+        self.processes = {name: start(name, tmp_path, *(plant if name == "plant" else ()),
+                                      *(loop if name != "generator" else ()))
                           for name in ("generator", "shoulder", "elbow", "plant")}
 
     def log(self, name: str) -> str:
@@ -120,8 +122,11 @@ def test_realtime_a_killed_controller_gets_the_safe_action_and_a_killed_plant_is
         domain_id, context, executor, tmp_path):
     diagnostics = Diagnostics(context)
     executor.add_node(diagnostics)
-    with Arm(tmp_path, "timing_mode:=realtime", "duration:=30.0",
-             "effort_timeout:=0.2") as arm:
+    # Under SCHED_FIFO where permitted: on a loaded machine a realtime loop otherwise
+    # misses so many deadlines that the run can diverge before the kill.
+    fifo = ("realtime_priority:=10",) if scheduling.fifo_permitted() else ()
+    with Arm(tmp_path, "timing_mode:=realtime", "duration:=30.0", "effort_timeout:=0.2",
+             loop=fifo) as arm:
         assert spin_until(executor, stepping(diagnostics, 300), 60.0), arm.log("plant")
         arm.processes["shoulder"].kill()
         assert spin_until(executor, lambda: int(diagnostics.value(
