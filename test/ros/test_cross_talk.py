@@ -1,6 +1,6 @@
 """Two systems on one domain and one namespace: never a silent mix (issue 16). Both runs at
 once each equal the offline run byte for byte or fail loudly naming the conflict; a
-foreign publisher on a run's topic refuses the run. (Two arms in two namespaces on one
+second plant started by hand refuses the run. (Two arms in two namespaces on one
 domain both work: test_multiprocess.py::test_two_arms_side_by_side_in_namespaces.)"""
 
 from __future__ import annotations
@@ -8,15 +8,12 @@ from __future__ import annotations
 import subprocess
 
 import pytest
-from rclpy.node import Node
 
 from adaptive_joint_ctrl.bringup.supervision import executable
 from adaptive_joint_ctrl.core.scenario import load_scenario
 from adaptive_joint_ctrl.core.simulation import simulate
-from adaptive_joint_ctrl.interface import conversions, topics
 from adaptive_joint_ctrl.output.exit_status import ExitStatus
 from adaptive_joint_ctrl.output.run_files import write_run_outputs
-from adaptive_joint_ctrl.runtime.endpoints import publisher
 from adaptive_joint_ctrl.testing import reaped
 
 pytestmark = pytest.mark.skipif(executable("adaptive-joint-run") is None,
@@ -55,18 +52,23 @@ def test_two_bring_ups_in_one_namespace_each_equal_offline_or_say_why(domain_id,
     assert refused >= 1, texts
 
 
-def test_a_foreign_publisher_on_a_run_topic_refuses_the_run(domain_id, context, executor,
-                                                            tmp_path):
-    rogue = Node("rogue_plant", context=context)
-    pub = publisher(rogue, topics.JOINT_STATES)
-    executor.add_node(rogue)
-    pub.publish(conversions.joint_state_msg(0, ["shoulder", "elbow"], [0.0, 0.0], [0.0, 0.0]))
-    proc = subprocess.Popen(run_command(tmp_path / "run"), stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True)
-    with reaped(proc):
-        while proc.poll() is None:
-            executor.spin_once(timeout_sec=0.1)  # the rogue stays in the graph meanwhile
-        text = proc.stdout.read()
-    assert proc.returncode == ExitStatus.REFUSED, text
-    # (The graph may give an endpoint before its node's name.)
-    assert "2 publishers on /joint_states (" in text and "/plant_sim" in text, text
+def test_a_second_plant_on_the_domain_refuses_the_run(domain_id, tmp_path):
+    """A plant started by hand in the root namespace (its /joint_states and /clock
+    publishers, its name): the bring-up refuses to run beside it."""
+    from adaptive_joint_ctrl.bringup.fastdds import child_environment
+
+    # The bring-up's Fast DDS profile: the plant announces itself every 0.3 s, so the
+    # bring-up sees it before its own first step (Fast DDS's default period is 3 s).
+    (tmp_path / "plant").mkdir()
+    plant = subprocess.Popen([executable("plant_sim")], stdout=subprocess.PIPE,
+                             stderr=subprocess.STDOUT, text=True,
+                             env=child_environment(tmp_path / "plant"))
+    with reaped(plant):
+        assert "waiting for controllers" in plant.stdout.readline()
+        done = subprocess.run(run_command(tmp_path / "run"), capture_output=True, text=True,
+                              timeout=240)
+        plant.terminate()
+    text = done.stdout + done.stderr
+    assert done.returncode == ExitStatus.REFUSED, text
+    assert CONFLICT in text and ("2 nodes named /plant_sim" in text
+                                 or "2 publishers on /joint_states" in text), text
