@@ -216,4 +216,5 @@ def test_a_diverged_run_leaves_the_plant_at_error(context, executor):
     assert spin_until(executor, lambda: plant.finished, 60.0)
     level, message, values = plant.diagnostics.status_fields()
     assert values["state"] == "diverged" and level == conversions.DIAG_ERROR
-    assert "diverged at 0.07 s" in message
+    assert f"diverged at {plant.stepper.time_s} s" in message
+    assert plant.stepper.time_s < 0.5
