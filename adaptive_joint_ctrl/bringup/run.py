@@ -25,7 +25,11 @@ from std_srvs.srv import Trigger
 
 from adaptive_joint_ctrl.bags.bag_io import SCENARIO_KEY
 from adaptive_joint_ctrl.bringup.collector import RunCollector, RunRecord, result_from_record
-from adaptive_joint_ctrl.bringup.fastdds import child_environment, profile_for_first_participant
+from adaptive_joint_ctrl.bringup.fastdds import (
+    ANNOUNCEMENT_PERIOD_NS,
+    child_environment,
+    profile_for_first_participant,
+)
 from adaptive_joint_ctrl.bringup.supervision import (
     CHILD_CHECK_S,
     Child,
@@ -56,6 +60,10 @@ FINAL_DIAGNOSTICS_WAIT_S = 2.0
 # How often the waits look for another system on the run's names, s: a graph query per
 # topic of the run.
 CROSS_TALK_CHECK_S = 0.5
+# How long the collector's participant must have been on the domain before the first step:
+# three announcement periods of the run's profile, so that a system already there (which
+# answers a new participant at once, or within its own period) is in the graph by then.
+DISCOVERY_WINDOW_S = 3 * ANNOUNCEMENT_PERIOD_NS / 1e9
 
 
 
@@ -230,6 +238,7 @@ class BringUp:
         self._collector: RunCollector | None = None
         self._own_nodes: set[str] = set()
         self._cross_talk_at = 0.0
+        self._collector_born = 0.0
 
     def scheduling_note(self) -> str:
         """What a realtime run under SCHED_FIFO with a bag risks; empty otherwise."""
@@ -256,6 +265,7 @@ class BringUp:
                                          self.scenario.timing.control_period_ns,
                                          n_steps=self.scenario.timing.n_steps,
                                          namespace=self.namespace, context=context)
+            self._collector_born = time.monotonic()
             nodes.append(collector)
             executor = rclpy.experimental.EventsExecutor(context=context)
             executor.add_node(collector)
@@ -305,7 +315,9 @@ class BringUp:
         self._spin_until(executor, collector.start_client.service_is_ready, 30.0,
                          "the plant's ~/start service")
         # Every node of the run is in the graph: another system on its names is there too
-        # by now, and the run is refused before its first step (later, it fails).
+        # by now, and the run is refused before its first step.
+        self._spin_until(executor, lambda: time.monotonic() - self._collector_born
+                         >= DISCOVERY_WINDOW_S, 30.0, "the discovery window")
         self._check_cross_talk(force=True)
         if call_trigger(executor, collector.start_client, attempts=5) is None:
             raise NodeLost("the plant did not answer ~/start (5 calls)")
@@ -313,6 +325,9 @@ class BringUp:
                          self.timeout_s, "the plant's report of the end of the run")
         self._wait_for_record(executor, collector)
         self._wait_for_final_diagnostics(executor, collector, [n for n, _ in commands])
+        # A system seen only once the run went (a loaded machine answers discovery late)
+        # may have fed it: its verdict, a divergence say, is not the law's.
+        self._check_cross_talk(force=True)
 
     def _activate_controllers(self, executor, collector: RunCollector,
                               nodes: list[NodeLaunch]) -> None:
