@@ -6,6 +6,13 @@ Roles, each its own process::
     python benchmarks/ros_bare_transport.py plant N_STEPS shoulder elbow
     python benchmarks/ros_bare_transport.py plant-realtime N_TICKS PERIOD_S shoulder elbow
     python benchmarks/ros_bare_transport.py controller JOINT
+    python benchmarks/ros_bare_transport.py reference
+
+``composed`` (``composed N_STEPS shoulder elbow``, ``composed-realtime N_TICKS PERIOD_S
+shoulder elbow``) runs the plant, the controllers and the reference in one process on one
+``EventsExecutor``: the in-process bare transport, the yardstick of ``arm_container``.
+The reference stands in for the reference generator's one input per step: it is a node
+on sim time (rclpy's own ``/clock`` subscription), with no callback of its own.
 
 A leading ``--realtime-priority N`` puts every thread of the role's process under
 ``SCHED_FIFO`` at ``N``, as the nodes' ``realtime_priority`` parameter does, and
@@ -32,6 +39,7 @@ import rclpy.experimental
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from adaptive_joint_ctrl.core.law import LawOutput
 from adaptive_joint_ctrl.interface import conversions, topics
@@ -140,14 +148,33 @@ def wait_for_graph(executor, subs: list, pubs: list) -> None:
         executor.spin_once(timeout_sec=0.05)
 
 
-def run_plant(n_steps: int, joints: list[str]) -> None:
+def reference_node() -> Node:
+    """The reference generator's input, bare: a node on the plant's clock."""
+    return rclpy.create_node("bare_reference", cli_args=["--ros-args", "-r", "{}:={}".format(
+        *topics.CLOCK_REMAP)], parameter_overrides=[Parameter("use_sim_time", value=True)])
+
+
+def controller_node(joint: str, record_depth: int = TELEMETRY_DEPTH) -> Node:
+    node = rclpy.create_node(f"bare_{joint}_controller")
+    controller = BareController(node, joint, record_depth)
+    subscription(node, topics.joint_state(joint), controller.on_state, topics.CONTROL_INPUT)
+    return node
+
+
+def composed_nodes(joints: list[str], record_depth: int = TELEMETRY_DEPTH) -> list[Node]:
+    """The controllers and the reference in the plant's process (``composed``)."""
+    return [reference_node(), *(controller_node(j, record_depth) for j in joints)]
+
+
+def run_plant(n_steps: int, joints: list[str], composed: bool = False) -> None:
     node = rclpy.create_node("bare_plant")
     plant = BarePlant(node, joints, 1_000_000)
     got: set[str] = set()
     subs = subscribe_efforts(node, joints,
                              lambda joint, msg: plant.lockstep_effort(joint, msg, got, n_steps))
     executor = rclpy.experimental.EventsExecutor()
-    executor.add_node(node)
+    for each in [node, *(composed_nodes(joints) if composed else ())]:
+        executor.add_node(each)
     wait_for_graph(executor, subs, plant.joint_pubs)
     print("stepping", flush=True)  # for a caller that measures the processes' CPU
     started, started_cpu = time.monotonic(), time.process_time()
@@ -176,7 +203,7 @@ def run_plant(n_steps: int, joints: list[str]) -> None:
 
 
 def run_plant_realtime(n_ticks: int, period_s: float, joints: list[str],
-                       record_depth: int) -> None:
+                       record_depth: int, composed: bool = False) -> None:
     node = rclpy.create_node("bare_plant")
     plant = BarePlant(node, joints, int(round(period_s * 1e9)), record_depth)
     answered: set[str] = set()
@@ -213,7 +240,8 @@ def run_plant_realtime(n_ticks: int, period_s: float, joints: list[str],
 
     subs = subscribe_efforts(node, joints, on_effort)
     executor = rclpy.experimental.EventsExecutor()
-    executor.add_node(node)
+    for each in [node, *(composed_nodes(joints, record_depth) if composed else ())]:
+        executor.add_node(each)
     wait_for_graph(executor, subs, plant.joint_pubs)
     started, started_cpu = time.monotonic(), time.process_time()
     node.create_timer(period_s, on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -231,12 +259,10 @@ def report(steps: int, wall_s: float, cpu_s: float, extra: dict | None = None) -
     print(" ".join(f"{k}={v}" for k, v in values.items()), flush=True)
 
 
-def run_controller(joint: str, record_depth: int) -> None:
-    node = rclpy.create_node(f"bare_{joint}_controller")
-    controller = BareController(node, joint, record_depth)
-    subscription(node, topics.joint_state(joint), controller.on_state, topics.CONTROL_INPUT)
+def spin_forever(nodes: list[Node]) -> None:
     executor = rclpy.experimental.EventsExecutor()
-    executor.add_node(node)
+    for node in nodes:
+        executor.add_node(node)
     while rclpy.ok():
         executor.spin_once(timeout_sec=0.1)
 
@@ -256,12 +282,16 @@ def main() -> None:
     if priority:
         scheduling.set_fifo_priority(priority)  # threads created later inherit it
     try:
-        if args[0] == "plant":
-            run_plant(int(args[1]), args[2:])
-        elif args[0] == "plant-realtime":
-            run_plant_realtime(int(args[1]), float(args[2]), args[3:], record_depth)
+        role = args[0]
+        if role in ("plant", "composed"):
+            run_plant(int(args[1]), args[2:], composed=role == "composed")
+        elif role in ("plant-realtime", "composed-realtime"):
+            run_plant_realtime(int(args[1]), float(args[2]), args[3:], record_depth,
+                               composed=role == "composed-realtime")
+        elif role == "reference":
+            spin_forever([reference_node()])
         else:
-            run_controller(args[1], record_depth)
+            spin_forever([controller_node(args[1], record_depth)])
     except (KeyboardInterrupt, ExternalShutdownException):
         pass  # stopped by the benchmark (SIGINT or SIGTERM)
     finally:

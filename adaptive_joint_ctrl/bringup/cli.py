@@ -82,7 +82,8 @@ class OneLineParser(argparse.ArgumentParser):
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(
         prog=PROG,
-        description="Run a scenario on the distributed ROS 2 system (separate processes).")
+        description="Run a scenario on the distributed ROS 2 system (separate processes, or "
+        "one arm_container process with --composed).")
     parser.add_argument("scenario", help="scenario name (config/scenarios) or YAML path")
     parser.add_argument("--out", type=Path, default=Path("out/run"), help="output directory")
     parser.add_argument("--duration", type=seconds, help="override timing.duration_s, s")
@@ -94,6 +95,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--namespace", default="", metavar="NS",
                         help="run the arm's nodes under this ROS namespace (e.g. arm1: "
                         "/arm1/joint_states, /arm1/clock); several arms can share a domain")
+    parser.add_argument("--composed", action="store_true",
+                        help="host the plant, the reference and the controllers in one "
+                        "arm_container process, on one executor (default: a process each)")
     parser.add_argument("--realtime-priority", type=int, default=0, metavar="N",
                         help="SCHED_FIFO priority (1-98) of the plant and controller "
                         "processes, for --timing-mode realtime (default 0: none)")
@@ -144,7 +148,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         bringup = BringUp(scenario, args.out, args.timing_mode, not args.no_bag,
                           args.storage, args.timeout, realtime_priority=args.realtime_priority,
                           stop_signal=lambda: stop.signum, namespace=args.namespace,
-                          node_prefixes=dict(args.node_prefix))
+                          node_prefixes=dict(args.node_prefix), composed=args.composed)
     except (ValueError, FileNotFoundError) as refused_input:
         parser.error(str(refused_input).strip("'\""))
     started = time.monotonic()

@@ -1,11 +1,12 @@
 """One distributed run of a scenario: ``BringUp``.
 
 It writes the scenario's ROS params file, starts ``reference_generator``, one
-``joint_controller`` per joint and ``plant_sim`` as separate OS processes (and
-``bag_record`` unless told not to), all in the run's namespace (``interface/system.py``),
-waits for discovery, activates the managed controllers, starts the plant, collects what
-travels on the topics until the plant reports the end of the run, stops every process,
-and rebuilds a ``SimulationResult`` from the messages. See docs/ros_interface.md.
+``joint_controller`` per joint and ``plant_sim`` as separate OS processes, or all of them
+in one ``arm_container`` process (``composed``), and ``bag_record`` unless told not to,
+all in the run's namespace (``interface/system.py``), waits for discovery, activates the
+managed controllers, starts the plant, collects what travels on the topics until the
+plant reports the end of the run, stops every process, and rebuilds a
+``SimulationResult`` from the messages. See docs/ros_interface.md.
 """
 
 from __future__ import annotations
@@ -44,7 +45,7 @@ from adaptive_joint_ctrl.core.scenario import Scenario
 from adaptive_joint_ctrl.core.simulation import SimulationResult
 from adaptive_joint_ctrl.interface import topics
 from adaptive_joint_ctrl.interface.params_files import write_params_file
-from adaptive_joint_ctrl.interface.system import NodeLaunch
+from adaptive_joint_ctrl.interface.system import CONTAINER_EXECUTABLE, NodeLaunch
 from adaptive_joint_ctrl.interface.topics import COLLECTOR_NODE, RECORDER_NODE
 from adaptive_joint_ctrl.nodes.bag_record import MATCHED_LINE
 from adaptive_joint_ctrl.runtime import scheduling
@@ -196,14 +197,17 @@ LOCKSTEP_PRIORITY_REFUSAL = (
 class BringUp:
     """One distributed run; ``run`` returns the result or raises ``RuntimeError``.
 
+    ``composed`` hosts the arm's nodes in one ``arm_container`` process instead of one
+    process each; the collector and the recorder stay processes of their own.
+
     ``realtime_priority`` (realtime mode only, else ``ValueError``) is the plant's and the
     controllers' ``SCHED_FIFO`` priority. ``stop_signal()`` returns the number of a stop
     signal that came, else None: every wait polls it and then raises ``Interrupted``
     (a signal handler that raised instead would raise inside the executor's callbacks).
-    ``node_prefixes`` maps a node's name to the command that each of its process's
-    command lines is run under, as launch_ros's ``prefix``: ``ip netns exec NS`` (another
-    network namespace), ``ssh HOST`` (docs/deployment.md); a node without one runs on
-    this host.
+    ``node_prefixes`` maps a node's name (composed: ``arm_container``) to the command
+    that its process's command line is run under, as launch_ros's ``prefix``: ``ip netns
+    exec NS`` (another network namespace), ``ssh HOST`` (docs/deployment.md); a node
+    without one runs on this host.
     """
 
     def __init__(self, scenario: Scenario, out_dir: Path, timing_mode: str = "lockstep",
@@ -211,8 +215,10 @@ class BringUp:
                  log=print, realtime_priority: int = 0,
                  stop_signal: Callable[[], int | None] = lambda: None,
                  namespace: str = "",
-                 node_prefixes: Mapping[str, Sequence[str]] | None = None) -> None:
+                 node_prefixes: Mapping[str, Sequence[str]] | None = None,
+                 composed: bool = False) -> None:
         self.scenario = scenario
+        self.composed = composed
         self.stop_signal = stop_signal
         self.namespace = topics.normalize_namespace(namespace)
         self.out_dir = Path(out_dir)
@@ -228,7 +234,10 @@ class BringUp:
         self.realtime_priority = realtime_priority
         self.node_prefixes = {name: list(prefix) for name, prefix in
                               (node_prefixes or {}).items()}
-        refused = node_prefixes_refusal(self.node_prefixes, run_node_names(scenario))
+        # Composed, the arm's nodes share one process: its prefix is the container's.
+        processes = ([CONTAINER_EXECUTABLE, RECORDER_NODE] if composed
+                     else run_node_names(scenario))
+        refused = node_prefixes_refusal(self.node_prefixes, processes)
         if refused:
             raise ValueError(refused)
         self.children: list[Child] = []
@@ -284,9 +293,10 @@ class BringUp:
             self.log("bag_record is not installed: this run is not recorded")
         extra = 1 + (1 if bag_exe else 0)
         nodes = system_nodes(self.scenario, self.timing_mode, extra, self.realtime_priority)
-        commands = system_commands(nodes, params_file, self.namespace)
+        commands = system_commands(nodes, params_file, self.namespace, self.composed)
+        node_names = [node.name for node in nodes]
         self._collector = collector
-        self._own_nodes = {name for name, _ in commands} | {COLLECTOR_NODE}
+        self._own_nodes = {*node_names, COLLECTOR_NODE}
         if bag_exe:
             self._own_nodes.add(RECORDER_NODE)
         # All at once: each new participant was seen ~3 s after the one before, one
@@ -303,7 +313,7 @@ class BringUp:
         def absent() -> list[str]:
             present = {name for name, namespace in collector.get_node_names_and_namespaces()
                        if namespace == ns}
-            return sorted({name for name, _ in commands} - present)
+            return sorted(set(node_names) - present)
         self._spin_until(executor, lambda: not absent(), 60.0, "every node in the graph",
                          lambda: f"(missing: {absent()})")
         # Active controllers offer their efforts and states: then every topic can match.
@@ -324,7 +334,7 @@ class BringUp:
         self._spin_until(executor, lambda: collector.record.plant_state != "",
                          self.timeout_s, "the plant's report of the end of the run")
         self._wait_for_record(executor, collector)
-        self._wait_for_final_diagnostics(executor, collector, [n for n, _ in commands])
+        self._wait_for_final_diagnostics(executor, collector, node_names)
         # A system seen only once the run went (a loaded machine answers discovery late)
         # may have fed it: its verdict, a divergence say, is not the law's.
         self._check_cross_talk(force=True)

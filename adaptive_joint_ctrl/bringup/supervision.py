@@ -16,7 +16,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from adaptive_joint_ctrl.core.scenario import Scenario
-from adaptive_joint_ctrl.interface.system import NodeLaunch, arm_nodes, ros_arguments
+from adaptive_joint_ctrl.interface.system import (
+    CONTAINER_EXECUTABLE,
+    NodeLaunch,
+    arm_nodes,
+    container_arguments,
+    ros_arguments,
+)
 from adaptive_joint_ctrl.interface.topics import (
     MAX_RECORD_DEPTH,
     PACKAGE,
@@ -158,14 +164,19 @@ def system_nodes(scenario: Scenario, timing_mode: str, extra_subscribers: int,
         controllers={"autostart": False, "extra_subscribers": extra_subscribers, **loop})
 
 
-def system_commands(nodes: Sequence[NodeLaunch], params_file: Path, namespace: str = ""
-                    ) -> list[tuple[str, list[str]]]:
-    """``(name, command)`` of each node, from the installed executables."""
-    missing = sorted({n.executable for n in nodes if executable(n.executable) is None})
+def system_commands(nodes: Sequence[NodeLaunch], params_file: Path, namespace: str = "",
+                    composed: bool = False) -> list[tuple[str, list[str]]]:
+    """``(name, command)`` of each process, from the installed executables: one per node,
+    or (``composed``) one ``arm_container`` that hosts them all."""
+    needed = {CONTAINER_EXECUTABLE} if composed else {n.executable for n in nodes}
+    missing = sorted(name for name in needed if executable(name) is None)
     if missing:
         raise FileNotFoundError(f"executables {missing} are not installed: not next to "
                                 f"{sys.executable}, in lib/{PACKAGE} of AMENT_PREFIX_PATH or "
                                 "on PATH (pip install -e ., or colcon build and source it)")
+    if composed:
+        return [(CONTAINER_EXECUTABLE, [executable(CONTAINER_EXECUTABLE), *container_arguments(
+            nodes, namespace, str(params_file))])]
     return [(node.name, [executable(node.executable),
                          *ros_arguments(node, namespace, str(params_file))])
             for node in nodes]

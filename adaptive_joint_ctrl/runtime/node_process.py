@@ -112,13 +112,19 @@ def init_node_process(args: Sequence[str] | None) -> None:
 
 
 def spin_node(build: Callable[[], Node], args: list[str] | None = None) -> int:
-    """The body of every node's ``main``: init, build, spin, shut down in ``finally``.
+    """The body of every node's ``main``: ``spin_nodes`` with one node."""
+    return spin_nodes(lambda: [build()], args)
 
-    It declares ``realtime_priority`` on the node (``apply_realtime_priority``).
+
+def spin_nodes(build: Callable[[], Sequence[Node]], args: list[str] | None = None) -> int:
+    """The body of a node process's ``main``: init, build its nodes, spin them on one
+    ``EventsExecutor``, shut down in ``finally``.
+
+    It declares ``realtime_priority`` on each node (``apply_realtime_priority``).
     A node that refuses its configuration at start-up (``ValueError``: a parameter, the
     params file, ``ROS_DOMAIN_ID``) logs why in one line and the process exits with
     status 2; SIGINT, SIGTERM and SIGHUP end the spin cleanly (status 0), however many
-    arrive (``StopSignals``).
+    arrive (``StopSignals``). ``build`` destroys what it built before it raises.
     It ends the process itself once the executor existed (see the comment there), so
     call it only as a process's entry point. A tear-down that hangs is abandoned after
     ``TEAR_DOWN_LIMIT_S`` with every thread's stack on stderr (``_bound_tear_down``);
@@ -137,7 +143,7 @@ def spin_node(build: Callable[[], Node], args: list[str] | None = None) -> int:
         return 2
     # `kill -USR1 <pid>` prints every thread's stack: what a hung node is doing.
     faulthandler.register(signal.SIGUSR1, all_threads=True)
-    node = None
+    nodes: list[Node] = []
     executor = None
     status = 0
     stopping, torn_down = threading.Event(), threading.Event()
@@ -145,11 +151,12 @@ def spin_node(build: Callable[[], Node], args: list[str] | None = None) -> int:
                      args=(stopping, torn_down, TEAR_DOWN_LIMIT_S, lambda: status),
                      name="tear_down_watchdog", daemon=True).start()
     try:
-        node = build()
-        apply_realtime_priority(node)
+        nodes = list(build())
+        apply_realtime_priority(nodes)
         freeze_start_up_objects()
         executor = rclpy.experimental.EventsExecutor()
-        executor.add_node(node)
+        for node in nodes:
+            executor.add_node(node)
         # EventsExecutor.spin() of rclpy 7.1.6 busy-waits without serving timers,
         # services or signals here; a spin_once loop does all three.
         while rclpy.ok() and not stop.requested:
@@ -167,7 +174,7 @@ def spin_node(build: Callable[[], Node], args: list[str] | None = None) -> int:
         # the invalid context: that is a clean stop.
     finally:
         stopping.set()
-        _tear_down(executor, node)
+        _tear_down(executor, nodes)
         torn_down.set()
     if executor is not None:
         # A signal that lands while the node is being added leaves callbacks registered,
@@ -192,21 +199,27 @@ def freeze_start_up_objects() -> None:
     gc.freeze()
 
 
-def apply_realtime_priority(node: Node) -> int:
-    """Declare ``realtime_priority`` on ``node`` and apply it to the whole process.
+def apply_realtime_priority(nodes: Sequence[Node]) -> int:
+    """Declare ``realtime_priority`` on each of ``nodes`` and apply the highest to the
+    whole process: its threads serve every node, so they share one policy.
 
     Returns the priority (0: the default scheduler was kept). Raises ``ValueError`` with
     the reason when the kernel refuses it: a node asked to run real-time does not start
     without it.
     """
-    priority = declare(node, (realtime_priority_param(),))["realtime_priority"]
+    declared = {node: declare(node, (realtime_priority_param(),))["realtime_priority"]
+                for node in nodes}
+    priority = max(declared.values(), default=0)
     if priority:
         threads = scheduling.set_fifo_priority(priority)
-        node.get_logger().info(f"SCHED_FIFO priority {priority} on all {threads} threads "
-                               "of this process")
-    diagnostics = getattr(node, "diagnostics", None)
-    if isinstance(diagnostics, NodeDiagnostics):
-        diagnostics.set_value("realtime_priority", priority)
+        owner = max(declared, key=declared.get)
+        shared = f" (for its {len(nodes)} nodes)" if len(nodes) > 1 else ""
+        owner.get_logger().info(f"SCHED_FIFO priority {priority} on all {threads} threads "
+                                f"of this process{shared}")
+    for node in nodes:
+        diagnostics = getattr(node, "diagnostics", None)
+        if isinstance(diagnostics, NodeDiagnostics):
+            diagnostics.set_value("realtime_priority", priority)
     return priority
 
 
@@ -229,13 +242,13 @@ def _bound_tear_down(stopping: threading.Event, torn_down: threading.Event,
     os._exit(status())
 
 
-def _tear_down(executor: object, node: Node | None) -> None:
-    """Executor first, then node, then context: the EventsExecutor aborts the process if
+def _tear_down(executor: object, nodes: Sequence[Node]) -> None:
+    """Executor first, then nodes, then context: the EventsExecutor aborts the process if
     it is destroyed while a node's callbacks are still registered with it."""
     import rclpy
 
     try:
-        release_nodes(executor, [] if node is None else [node])
+        release_nodes(executor, nodes)
         rclpy.try_shutdown()
     except Exception:  # noqa: BLE001 - see below
         if rclpy.ok():

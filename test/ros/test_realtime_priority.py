@@ -43,7 +43,7 @@ def test_the_parameter_reaches_the_policy_call(priority, calls, context, monkeyp
     monkeypatch.setattr(scheduling, "set_fifo_priority", lambda p: made.append(p) or 3)
     node = controller(context, priority)
     try:
-        assert node_process.apply_realtime_priority(node) == (priority or 0)
+        assert node_process.apply_realtime_priority([node]) == (priority or 0)
         assert made == calls
         desc = node.describe_parameter("realtime_priority")
         assert desc.read_only
@@ -61,7 +61,7 @@ def test_a_refusal_by_the_kernel_stops_the_start_up(context, monkeypatch):
     node = controller(context, 60)
     try:
         with pytest.raises(ValueError, match="CAP_SYS_NICE"):
-            node_process.apply_realtime_priority(node)
+            node_process.apply_realtime_priority([node])
     finally:
         node.destroy_node()
 
