@@ -15,12 +15,15 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import yaml
+
 from adaptive_joint_ctrl.core.scenario import Scenario
 from adaptive_joint_ctrl.interface.system import (
     CONTAINER_EXECUTABLE,
     NodeLaunch,
     arm_nodes,
     container_arguments,
+    node_overrides,
     ros_arguments,
 )
 from adaptive_joint_ctrl.interface.topics import (
@@ -42,6 +45,8 @@ STOP_WAIT_S = 5.0
 
 
 KILL_WAIT_S = 2.0
+# The composed process's per-node overrides, beside the params file (system_commands).
+OVERRIDES_FILE = "overrides.yaml"
 
 
 def executable(name: str) -> str | None:
@@ -167,7 +172,9 @@ def system_nodes(scenario: Scenario, timing_mode: str, extra_subscribers: int,
 def system_commands(nodes: Sequence[NodeLaunch], params_file: Path, namespace: str = "",
                     composed: bool = False) -> list[tuple[str, list[str]]]:
     """``(name, command)`` of each process, from the installed executables: one per node,
-    or (``composed``) one ``arm_container`` that hosts them all."""
+    or (``composed``) one ``arm_container`` that hosts them all, which takes the nodes'
+    overrides from a second params file, written next to ``params_file``
+    (``overrides.yaml``)."""
     needed = {CONTAINER_EXECUTABLE} if composed else {n.executable for n in nodes}
     missing = sorted(name for name in needed if executable(name) is None)
     if missing:
@@ -175,8 +182,11 @@ def system_commands(nodes: Sequence[NodeLaunch], params_file: Path, namespace: s
                                 f"{sys.executable}, in lib/{PACKAGE} of AMENT_PREFIX_PATH or "
                                 "on PATH (pip install -e ., or colcon build and source it)")
     if composed:
+        overrides = Path(params_file).with_name(OVERRIDES_FILE)
+        overrides.write_text(yaml.safe_dump(node_overrides(nodes), sort_keys=False),
+                             encoding="utf-8")
         return [(CONTAINER_EXECUTABLE, [executable(CONTAINER_EXECUTABLE), *container_arguments(
-            nodes, namespace, str(params_file))])]
+            namespace, [str(params_file), str(overrides)])])]
     return [(node.name, [executable(node.executable),
                          *ros_arguments(node, namespace, str(params_file))])
             for node in nodes]

@@ -16,6 +16,7 @@ from typing import Any
 
 from adaptive_joint_ctrl.core.scenario import Scenario
 from adaptive_joint_ctrl.interface import topics
+from adaptive_joint_ctrl.interface.params_files import section_key
 
 
 @dataclass(frozen=True)
@@ -72,30 +73,22 @@ def _ros_value(value: Any) -> str:
 CONTAINER_EXECUTABLE = "arm_container"
 
 
-def container_overrides(nodes: Sequence[NodeLaunch]) -> dict[str, Any]:
-    """The nodes' overrides as one set for ``arm_container``: a ``-p`` on a process's
-    command line reaches every node in it that declares the parameter.
+def node_overrides(nodes: Sequence[NodeLaunch]) -> dict[str, Any]:
+    """The nodes' overrides as a params file's sections, ``/**/<node>`` each.
 
-    Raises
-    ------
-    ValueError
-        If two nodes need different values of one parameter (one process cannot give
-        them both).
+    A process that hosts several nodes needs them so: a ``-p`` on its command line reaches
+    every node in it that declares the parameter (the plant's ``autostart: false`` would
+    reach the controllers too).
     """
-    merged: dict[str, Any] = {}
-    for node in nodes:
-        for key, value in node.parameters.items():
-            if key in merged and merged[key] != value:
-                raise ValueError(f"parameter {key!r} is {merged[key]!r} for one node and "
-                                 f"{value!r} for {node.name}: one container cannot give both")
-            merged[key] = value
-    return merged
+    return {section_key(node.name): {"ros__parameters": dict(node.parameters)}
+            for node in nodes if node.parameters}
 
 
-def container_arguments(nodes: Sequence[NodeLaunch], namespace: str, params_file: str
-                        ) -> list[str]:
-    """``--ros-args`` of ``arm_container`` hosting ``nodes``: no ``__node`` (each node keeps
-    its own name), the namespace and clock remap for all, the params file and the merged
-    overrides (``container_overrides``)."""
-    return ["--ros-args", *_process_arguments(namespace, params_file,
-                                              container_overrides(nodes))]
+def container_arguments(namespace: str, params_files: Sequence[str]) -> list[str]:
+    """``--ros-args`` of ``arm_container``: no ``__node`` (each node keeps its own name),
+    the namespace and clock remap for all its nodes, and the params files (a later one's
+    values win, as ``node_overrides``' file needs)."""
+    args = ["--ros-args", *_process_arguments(namespace, params_files[0], {})]
+    for path in params_files[1:]:
+        args += ["--params-file", str(path)]
+    return args
