@@ -10,7 +10,9 @@ Arguments:
   arm's clock (``/clock:=clock``), so several arms share a domain;
 - ``timing_mode``: ``lockstep`` (default) or ``realtime``;
 - ``record_bag``: ``true`` records the arm's topics with ``bag_record`` into
-  ``bag_output`` (default ``<scenario>_bag_<date>_<time>`` in the working directory).
+  ``bag_output`` (default ``<scenario>_bag_<date>_<time>`` in the working directory);
+- ``composed``: ``true`` hosts the nodes in one ``arm_container`` process, on one
+  executor (default ``false``: a process each).
 
 The node list is ``adaptive_joint_ctrl.interface.system.arm_nodes``, the bring-up's own.
 The managed controllers configure and activate themselves (``autostart: true`` in the
@@ -21,8 +23,10 @@ end of the run; Ctrl-C stops every node.
 from __future__ import annotations
 
 import os
+import tempfile
 import time
 
+import yaml
 from ament_index_python.packages import get_package_share_directory
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
@@ -31,7 +35,12 @@ from launch_ros.actions import Node
 from adaptive_joint_ctrl.bags.bag_io import SCENARIO_KEY
 from adaptive_joint_ctrl.core.scenario import load_scenario
 from adaptive_joint_ctrl.interface import topics
-from adaptive_joint_ctrl.interface.system import NodeLaunch, arm_nodes
+from adaptive_joint_ctrl.interface.system import (
+    CONTAINER_EXECUTABLE,
+    NodeLaunch,
+    arm_nodes,
+    node_overrides,
+)
 from launch import LaunchDescription
 
 ARGUMENTS = (
@@ -40,6 +49,7 @@ ARGUMENTS = (
     ("timing_mode", "lockstep", "lockstep or realtime"),
     ("record_bag", "false", "true: record the arm's topics with bag_record"),
     ("bag_output", "", "bag directory (default: <scenario>_bag_<date>_<time>)"),
+    ("composed", "false", "true: every node in one arm_container process, on one executor"),
 )
 
 
@@ -47,10 +57,26 @@ def _value(context, name: str) -> str:
     return LaunchConfiguration(name).perform(context)
 
 
+def _flag(context, name: str) -> bool:
+    return _value(context, name).lower() in ("true", "1", "yes")
+
+
 def _ros_node(node: NodeLaunch, namespace: str, params_file: str) -> Node:
     return Node(package=topics.PACKAGE, executable=node.executable, name=node.name,
                 namespace=namespace, parameters=[params_file, node.parameters],
                 remappings=[topics.CLOCK_REMAP], output="screen")
+
+
+def _container(nodes: list[NodeLaunch], namespace: str, params_file: str) -> Node:
+    """``arm_container`` hosting ``nodes``: no name of its own (each node keeps its own),
+    and their overrides per node in a params file (a process's parameters reach every
+    node in it that declares them)."""
+    handle, overrides = tempfile.mkstemp(prefix="arm_container_", suffix=".yaml")
+    with os.fdopen(handle, "w", encoding="utf-8") as stream:
+        yaml.safe_dump(node_overrides(nodes), stream, sort_keys=False)
+    return Node(package=topics.PACKAGE, executable=CONTAINER_EXECUTABLE, namespace=namespace,
+                parameters=[params_file, overrides], remappings=[topics.CLOCK_REMAP],
+                output="screen")
 
 
 def _recorder(scenario, namespace: str, timing_mode: str, output: str) -> Node:
@@ -68,7 +94,7 @@ def _arm(context, *args, **kwargs) -> list:
     timing_mode = _value(context, "timing_mode")
     if timing_mode not in ("lockstep", "realtime"):
         raise ValueError(f"timing_mode must be lockstep or realtime, got {timing_mode!r}")
-    record = _value(context, "record_bag").lower() in ("true", "1", "yes")
+    record = _flag(context, "record_bag")
     share = get_package_share_directory(topics.PACKAGE)
     params_file = os.path.join(share, "config", "params", f"{name}.yaml")
     if not os.path.isfile(params_file):
@@ -79,9 +105,10 @@ def _arm(context, *args, **kwargs) -> list:
     readers = {"extra_subscribers": 1} if record else {}
     nodes = arm_nodes(scenario, plant={"timing_mode": timing_mode, **readers},
                       controllers=readers)
-    # Hook for the composed container of the real-time issue: a `composed` argument
-    # chooses between these separate processes and one container of the same nodes.
-    actions = [_ros_node(node, namespace, params_file) for node in nodes]
+    if _flag(context, "composed"):
+        actions = [_container(nodes, namespace, params_file)]
+    else:
+        actions = [_ros_node(node, namespace, params_file) for node in nodes]
     if record:
         output = _value(context, "bag_output") or time.strftime(f"{name}_bag_%Y%m%d_%H%M%S")
         actions.append(_recorder(scenario, namespace, timing_mode, output))

@@ -71,3 +71,22 @@ def test_a_recorded_arm(monkeypatch, tmp_path):
 def test_a_bad_timing_mode_is_refused(monkeypatch, tmp_path):
     with pytest.raises(ValueError, match="timing_mode"):
         built_nodes(monkeypatch, tmp_path, timing_mode="fast")
+
+
+def test_a_composed_arm(monkeypatch, tmp_path):
+    import yaml
+
+    nodes, share = built_nodes(monkeypatch, tmp_path, composed="true", namespace="arm1",
+                               record_bag="true", bag_output=str(tmp_path / "bag"))
+    container, recorder = nodes
+    assert container["executable"] == "arm_container" and "name" not in container
+    assert container["namespace"] == "/arm1"
+    assert container["remappings"] == [("/clock", "clock")]
+    params_file, overrides = container["parameters"]
+    assert params_file == str(share / "config" / "params" / "sim1_p1.yaml")
+    # Per node: a process's own parameters would reach every node that declares them.
+    sections = yaml.safe_load(open(overrides, encoding="utf-8"))
+    assert sections["/**/plant_sim"]["ros__parameters"] == {"timing_mode": "lockstep",
+                                                          "extra_subscribers": 1}
+    assert sections["/**/shoulder_controller"]["ros__parameters"] == {"extra_subscribers": 1}
+    assert recorder["executable"] == "bag_record"
