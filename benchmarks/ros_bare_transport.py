@@ -6,13 +6,16 @@ Roles, each its own process::
     python benchmarks/ros_bare_transport.py plant N_STEPS shoulder elbow
     python benchmarks/ros_bare_transport.py plant-realtime N_TICKS PERIOD_S shoulder elbow
     python benchmarks/ros_bare_transport.py controller JOINT
-    python benchmarks/ros_bare_transport.py reference
+    python benchmarks/ros_bare_transport.py reference shoulder elbow
+
+``reference JOINT...`` stands in for the reference generator: a node on sim time (rclpy's
+own ``/clock`` subscription) that keeps a stream of ready-made 20-point chunks on each
+``<joint>/reference`` one horizon (1 s) ahead of the clock, as the generator publishes
+them; the bare controllers take them with empty callbacks.
 
 ``composed`` (``composed N_STEPS shoulder elbow``, ``composed-realtime N_TICKS PERIOD_S
 shoulder elbow``) runs the plant, the controllers and the reference in one process on one
 ``EventsExecutor``: the in-process bare transport, the yardstick of ``arm_container``.
-The reference stands in for the reference generator's one input per step: it is a node
-on sim time (rclpy's own ``/clock`` subscription), with no callback of its own.
 
 A leading ``--realtime-priority N`` puts every thread of the role's process under
 ``SCHED_FIFO`` at ``N``, as the nodes' ``realtime_priority`` parameter does, and
@@ -42,6 +45,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from adaptive_joint_ctrl.core.law import LawOutput
+from adaptive_joint_ctrl.core.reference import ReferenceSample
 from adaptive_joint_ctrl.interface import conversions, topics
 from adaptive_joint_ctrl.interface.conversions import JointState
 from adaptive_joint_ctrl.interface.topics import TELEMETRY_DEPTH
@@ -49,6 +53,11 @@ from adaptive_joint_ctrl.runtime import scheduling
 from adaptive_joint_ctrl.runtime.diagnostics import LogHistogram
 from adaptive_joint_ctrl.runtime.endpoints import publisher, subscription
 
+# The reference generator's chunks (horizon_chunk 20 ms at 1 ms), its horizon (1 s) and the
+# chunks its publisher keeps (nodes/reference_generator.py).
+CHUNK_POINTS = 20
+HORIZON_STEPS = 1000
+STREAM_CHUNKS = 52
 # Republish the awaited state after this long without progress (plant_sim's default
 # state_resend_period), checked this often (plant_sim's timeout timer), s.
 RESEND_S = 0.25
@@ -148,22 +157,52 @@ def wait_for_graph(executor, subs: list, pubs: list) -> None:
         executor.spin_once(timeout_sec=0.05)
 
 
-def reference_node() -> Node:
-    """The reference generator's input, bare: a node on the plant's clock."""
-    return rclpy.create_node("bare_reference", cli_args=["--ros-args", "-r", "{}:={}".format(
+class BareReference:
+    """The reference generator's stream without its source: the same chunk ready-made,
+    re-stamped, one horizon ahead of the clock."""
+
+    def __init__(self, node: Node, joints: list[str], period_ns: int = 1_000_000) -> None:
+        self.node = node
+        self.period_ns = period_ns
+        self._pubs = [publisher(node, topics.reference(j), depth=STREAM_CHUNKS) for j in joints]
+        times = [k * period_ns for k in range(CHUNK_POINTS)]
+        samples = [ReferenceSample(0.0, 0.0, 0.0)] * CHUNK_POINTS
+        self._chunks = [conversions.reference_msg(j, 0, times, samples) for j in joints]
+        self._next_k = 0
+        self.top_up()
+        node.create_timer(0.01, self.top_up, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def top_up(self) -> None:
+        last_k = self.node.get_clock().now().nanoseconds // self.period_ns + HORIZON_STEPS
+        while self._next_k <= last_k:
+            stamp = conversions.ns_to_time(self._next_k * self.period_ns)
+            for pub, chunk in zip(self._pubs, self._chunks):
+                chunk.header.stamp = stamp
+                pub.publish(chunk)
+            self._next_k += CHUNK_POINTS
+
+
+def reference_node(joints: list[str]) -> Node:
+    """The reference generator's node, bare (``BareReference``)."""
+    node = rclpy.create_node("bare_reference", cli_args=["--ros-args", "-r", "{}:={}".format(
         *topics.CLOCK_REMAP)], parameter_overrides=[Parameter("use_sim_time", value=True)])
+    node.reference = BareReference(node, joints)
+    return node
 
 
 def controller_node(joint: str, record_depth: int = TELEMETRY_DEPTH) -> Node:
+    """A bare controller: it answers its states and takes its reference stream, both
+    with the subscriptions' QoS of joint_controller."""
     node = rclpy.create_node(f"bare_{joint}_controller")
     controller = BareController(node, joint, record_depth)
     subscription(node, topics.joint_state(joint), controller.on_state, topics.CONTROL_INPUT)
+    subscription(node, topics.reference(joint), lambda _msg: None)
     return node
 
 
 def composed_nodes(joints: list[str], record_depth: int = TELEMETRY_DEPTH) -> list[Node]:
     """The controllers and the reference in the plant's process (``composed``)."""
-    return [reference_node(), *(controller_node(j, record_depth) for j in joints)]
+    return [reference_node(joints), *(controller_node(j, record_depth) for j in joints)]
 
 
 def run_plant(n_steps: int, joints: list[str], composed: bool = False) -> None:
@@ -289,7 +328,7 @@ def main() -> None:
             run_plant_realtime(int(args[1]), float(args[2]), args[3:], record_depth,
                                composed=role == "composed-realtime")
         elif role == "reference":
-            spin_forever([reference_node()])
+            spin_forever([reference_node(args[1:])])
         else:
             spin_forever([controller_node(args[1], record_depth)])
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -1,11 +1,22 @@
-"""Lockstep throughput of the distributed system beside the bare transport limit, the
-realtime mode at 1 kHz and 500 Hz beside the bare transport in the same mode, and the
-controller's compute time per step.
+"""The ROS loop's speed, each figure beside its bare transport (the same topology with empty
+callbacks) measured in the same run:
+
+- lockstep ``sim4_all``, one process per node, against the bare transport's processes
+  (A-B-A rounds), and through the bring-up with its collector;
+- the same composed (``arm_container``: every node in one process) against the in-process
+  bare transport, in interleaved A/B rounds;
+- realtime at 1 kHz and 500 Hz, one process per node, and composed at 1 kHz (runs of
+  ``--composed-realtime-s``), each beside its bare transport in the same mode;
+- throughput against the number of joints (two-link ``sim4_all``, six-joint ``puma6_all``),
+  one process per node and composed, each beside the bare transport with as many
+  controllers, and where a composed step's CPU goes (plant dynamics, laws, messages);
+- the controller's compute time per step outside ROS.
 
     .venv/bin/python benchmarks/ros_lockstep_benchmark.py [--rounds 5] [--steps 3000]
+    .venv/bin/python benchmarks/ros_lockstep_benchmark.py --composed-only
 
-Prints figures and ratios (no assertions): see docs/performance.md. It uses its own
-ROS_DOMAIN_ID (default 222) on localhost.
+Prints figures and ratios (no assertions): see docs/performance.md. Its last line is the
+composed lockstep figure. It uses its own ROS_DOMAIN_ID (default 222) on localhost.
 """
 
 from __future__ import annotations
@@ -35,27 +46,32 @@ from adaptive_joint_ctrl.bringup.supervision import (
 from adaptive_joint_ctrl.core.law import AdaptiveJointLaw, AdaptiveLawConfig, JointSample
 from adaptive_joint_ctrl.core.reference import CycloidReference
 from adaptive_joint_ctrl.core.scenario import load_scenario
+from adaptive_joint_ctrl.core.simulation import ClosedLoop
 from adaptive_joint_ctrl.core.trajectory import Trajectory
 from adaptive_joint_ctrl.interface.params_files import write_params_file
+from adaptive_joint_ctrl.interface.system import CONTAINER_EXECUTABLE
 from adaptive_joint_ctrl.runtime import scheduling
 
 HERE = Path(__file__).resolve().parent
 
 
 def bare_limit(n_steps: int, joints: list[str], period_s: float | None = None,
-               realtime_priority: int = 0) -> dict[str, float]:
+               realtime_priority: int = 0, composed: bool = False) -> dict[str, float]:
     """The empty-callback topology's figures (``ros_bare_transport.py``): lockstep, or
-    realtime on a ``period_s`` timer, under ``SCHED_FIFO`` if ``realtime_priority``.
-    Keys as printed by its plant."""
+    realtime on a ``period_s`` timer, under ``SCHED_FIFO`` if ``realtime_priority``; a
+    process per node, or (``composed``) all in one. Keys as printed by its plant."""
     script = [sys.executable, str(HERE / "ros_bare_transport.py")]
     if realtime_priority:
         script += ["--realtime-priority", str(realtime_priority)]
     if period_s is not None:  # as the bring-up sets the nodes' record_depth
         script += ["--record-depth", str(realtime_record_depth(n_steps))]
-    children = [Child(j, subprocess.Popen([*script, "controller", j]),
-                      Path(os.devnull)) for j in joints]
-    role = ["plant", str(n_steps)] if period_s is None else [
-        "plant-realtime", str(n_steps), str(period_s)]
+    children = [] if composed else [
+        Child(name, subprocess.Popen([*script, *role]), Path(os.devnull))
+        for name, role in [("reference", ["reference", *joints]),
+                           *((j, ["controller", j]) for j in joints)]]
+    kind = "composed" if composed else "plant"
+    role = [kind, str(n_steps)] if period_s is None else [
+        f"{kind}-realtime", str(n_steps), str(period_s)]
     try:
         out = subprocess.run([*script, *role, *joints],
                              capture_output=True, text=True, timeout=600).stdout
@@ -83,7 +99,8 @@ def closing_figures(line: str) -> dict[str, float]:
 
 
 # The line each node logs once its participant exists (see the nodes' constructors).
-STARTED_LINE = {"reference_generator": "reference points", "plant_sim": " plant, joints "}
+STARTED_LINE = {"reference_generator": "streaming ", "plant_sim": " plant, joints ",
+                CONTAINER_EXECUTABLE: "streaming "}
 
 
 def wait_for_line(log: Path, text: str, timeout_s: float) -> str:
@@ -98,13 +115,14 @@ def wait_for_line(log: Path, text: str, timeout_s: float) -> str:
     raise RuntimeError(f"{log.name} did not log {text!r} within {timeout_s} s")
 
 
-def four_processes(name: str, duration: float, mode: str = "lockstep",
-                   period_s: float | None = None, plant_step: str = "auto",
-                   realtime_priority: int = 0) -> dict[str, float]:
-    """Reference, two controllers and plant alone (no reader other than the controllers:
-    the topology of the bare limit): the figures of the plant's closing log line.
-    ``plant_step`` is the plant's RK4 (``auto``, ``compiled`` or ``python``);
-    ``realtime_priority`` the controllers' and plant's ``SCHED_FIFO`` priority."""
+def alone(name: str, duration: float, mode: str = "lockstep", period_s: float | None = None,
+          plant_step: str = "auto", realtime_priority: int = 0, composed: bool = False
+          ) -> dict[str, float]:
+    """The arm's nodes alone (no reader other than the controllers: the topology of the
+    bare transport), a process each or (``composed``) in one ``arm_container``: the
+    figures of the plant's closing log line. ``plant_step`` is the plant's RK4 (``auto``,
+    ``compiled`` or ``python``); ``realtime_priority`` the loop's ``SCHED_FIFO`` priority
+    (the controllers' and the plant's; the container's, which hosts them all)."""
     overrides = {"timing.duration_s": duration}
     if period_s is not None:
         overrides["timing.control_period_s"] = period_s
@@ -112,20 +130,21 @@ def four_processes(name: str, duration: float, mode: str = "lockstep",
     with tempfile.TemporaryDirectory() as out:
         params = write_params_file(scenario, Path(out) / "params.yaml")
         children = []
+        nodes = system_nodes(scenario, mode, 0, realtime_priority)
+        for node in nodes:  # no bring-up starts or activates them
+            node.parameters["autostart"] = True
+            if node.name == "plant_sim":
+                node.parameters["plant_step"] = plant_step
         try:
-            nodes = system_nodes(scenario, mode, 0, realtime_priority)
-            for child_name, command in system_commands(nodes, params):
-                # The last value of a parameter wins: no bring-up starts or activates them.
-                command = [*command, "-p", "autostart:=true"]
-                if child_name == "plant_sim":
-                    command += ["-p", f"plant_step:={plant_step}"]
+            for child_name, command in system_commands(nodes, params, composed=composed):
                 children.append(start_child(child_name, command, Path(out) / "logs"))
                 # One participant at a time (docs/ros_interface.md): the next starts once
                 # this one has logged from its constructor.
                 wait_for_line(Path(out) / "logs" / f"{child_name}.log",
                               STARTED_LINE.get(child_name, "active: answering"), 60.0)
-            closing = wait_for_line(Path(out) / "logs" / "plant_sim.log", " steps per wall "
-                                    "second", 120.0)
+            log = CONTAINER_EXECUTABLE if composed else "plant_sim"
+            closing = wait_for_line(Path(out) / "logs" / f"{log}.log", " steps per wall "
+                                    "second", 120.0 + 2 * duration)
             return closing_figures(re.search(r"(finished|diverged).*", closing).group(0))
         finally:
             stop_children(children)
@@ -180,42 +199,130 @@ def law_compute_us(n_steps: int = 3000, repeats: int = 5, evict: bool = False
 def lockstep_rounds(rounds: int, n_steps: int, joints: list[str]) -> None:
     """Each round runs the bare transport before and after the system (A-B-A): the
     machine's speed drifts within minutes, and the mean of the two brackets the run."""
-    system, python_step, bare, bringup = [], [], [], []
+    system, bare, bringup = [], [], []
     for round_ in range(rounds):
         bare_run = bare_limit(n_steps, joints)
-        run = four_processes("sim4_all", n_steps / 1000.0)
+        run = alone("sim4_all", n_steps / 1000.0)
         system.append(run["steps_per_wall_s"])
-        bare_after = bare_limit(n_steps, joints)["steps_per_wall_s"]
-        bare.append(0.5 * (bare_run["steps_per_wall_s"] + bare_after))
-        python_step.append(four_processes("sim4_all", n_steps / 1000.0,
-                                          plant_step="python")["steps_per_wall_s"])
+        bare_after = bare_limit(n_steps, joints)
+        bare.append(0.5 * (bare_run["steps_per_wall_s"] + bare_after["steps_per_wall_s"]))
+        bare_cpu = 0.5 * (bare_run["process_cpu_us_per_step"]
+                          + bare_after["process_cpu_us_per_step"])
         diag = system_run("sim4_all", n_steps / 1000.0, "lockstep")
         bringup.append(float(diag["steps_per_wall_s"]))
-        step = diag.get("plant_step", "?")
-        print(f"round {round_ + 1}: 4-process system {system[-1]:.0f} steps/s ({step} RK4; "
-              f"{python_step[-1]:.0f} with the Python RK4), bare "
-              f"transport {bare_run['steps_per_wall_s']:.0f} before and {bare_after:.0f} "
-              f"after, mean {bare[-1]:.0f} steps/s, ratio {system[-1] / bare[-1]:.2f} (Python "
-              f"RK4 {python_step[-1] / bare[-1]:.2f}); plant process CPU per step "
-              f"{run['process_cpu_us_per_step']:.0f} us (bare "
-              f"{bare_run['process_cpu_us_per_step']:.0f} us); full bring-up (+ collector "
-              f"process) {bringup[-1]:.0f} steps/s; "
+        print(f"round {round_ + 1}: processes {system[-1]:.0f} steps/s, bare transport "
+              f"{bare_run['steps_per_wall_s']:.0f} before and "
+              f"{bare_after['steps_per_wall_s']:.0f} after, ratio {system[-1] / bare[-1]:.2f}; "
+              f"plant process CPU per step {run['process_cpu_us_per_step']:.0f} us (bare "
+              f"{bare_cpu:.0f} us); bring-up with its collector {bringup[-1]:.0f} steps/s; "
               + "; ".join(f"{k} {v}" for k, v in diag.items() if "compute" in k), flush=True)
     s, b = statistics.median(system), statistics.median(bare)
     ratios = [x / y for x, y in zip(system, bare)]
-    print(f"lockstep sim4_all, 4 processes: median {s:.0f} steps/s = {s / 1000:.2f}x real time "
-          f"at 1 ms; bare transport limit median {b:.0f} steps/s; ratio of the medians "
-          f"{s / b:.2f}, per round {min(ratios):.2f} to {max(ratios):.2f} (median "
-          f"{statistics.median(ratios):.2f}; targets: ratio >= "
-          f"0.8, >= 1.5x real time); with the Python RK4: median "
-          f"{statistics.median(python_step):.0f} steps/s, ratio "
-          f"{statistics.median(python_step) / b:.2f}; bring-up with its collector: median "
+    print(f"lockstep sim4_all, a process per node: median {s:.0f} steps/s = {s / 1000:.2f}x "
+          f"real time; bare transport median {b:.0f} steps/s; ratio per round "
+          f"{min(ratios):.2f} to {max(ratios):.2f}, median {statistics.median(ratios):.2f} "
+          f"(target >= 0.8); bring-up with its collector: median "
           f"{statistics.median(bringup):.0f} steps/s", flush=True)
+
+
+def composed_lockstep_rounds(rounds: int, n_steps: int, joints: list[str]) -> str:
+    """Interleaved A/B rounds, the order swapped every round: ``arm_container`` alone and
+    the in-process bare transport. Returns the closing line (printed last by ``main``)."""
+    composed, ratios = [], []
+    for round_ in range(rounds):
+        runs = {}
+        for kind in (("bare", "composed") if round_ % 2 == 0 else ("composed", "bare")):
+            runs[kind] = (bare_limit(n_steps, joints, composed=True) if kind == "bare" else
+                          alone("sim4_all", n_steps / 1000.0, composed=True))
+        composed.append(runs["composed"]["steps_per_wall_s"])
+        ratios.append(composed[-1] / runs["bare"]["steps_per_wall_s"])
+        print(f"composed round {round_ + 1}: arm_container {composed[-1]:.0f} steps/s, "
+              f"{runs['composed']['process_cpu_us_per_step']:.0f} us of CPU per step; "
+              f"in-process bare transport {runs['bare']['steps_per_wall_s']:.0f} steps/s, "
+              f"{runs['bare']['process_cpu_us_per_step']:.0f} us; ratio {ratios[-1]:.2f}",
+              flush=True)
+    median = statistics.median(composed)
+    return (f"composed lockstep sim4_all: median {median:.0f} steps/s = {median / 1000:.2f}x "
+            f"real time; ratio {statistics.median(ratios):.2f} of the in-process bare "
+            "transport")
+
+
+def composed_realtime_runs(scenario: str, runs: int, seconds: float, joints: list[str],
+                           priorities: list[int]) -> None:
+    """``runs`` interleaved pairs at 1 kHz: ``arm_container`` realtime and the in-process
+    bare transport on the same timer; the median miss rate of each."""
+    n_ticks = int(round(seconds * 1000))
+    for priority in priorities:
+        policy = f"SCHED_FIFO {priority}" if priority else "default scheduler"
+        rates: dict[str, list[float]] = {"composed": [], "bare": []}
+        for run in range(runs):
+            for kind in (("bare", "composed") if run % 2 == 0 else ("composed", "bare")):
+                figures = (bare_limit(n_ticks, joints, 0.001, priority, composed=True)
+                           if kind == "bare" else
+                           alone(scenario, seconds, "realtime", 0.001,
+                                 realtime_priority=priority, composed=True))
+                rates[kind].append(figures["deadline_miss_rate"])
+                label = "arm_container" if kind == "composed" else "in-process bare transport"
+                print(realtime_row(f"composed realtime 1 kHz {scenario} run {run + 1}, {label}"
+                                   f", {policy}", figures), flush=True)
+        composed, bare = (statistics.median(rates[k]) for k in ("composed", "bare"))
+        print(f"composed realtime 1 kHz {scenario}, {policy}: median deadline-miss rate "
+              f"{composed:.4f} over {runs} runs of {seconds:g} s (target <= 0.01); in-process "
+              f"bare transport {bare:.4f}; " + (f"{composed / bare:.2f}x the bare's (target "
+                                                 "<= 2x)" if bare else "the bare missed none"),
+              flush=True)
+
+
+def offline_split(scenario_name: str, n_steps: int) -> tuple[float, float]:
+    """Hot us per step of the plant's dynamics (``PlantStepper.advance``) and of every
+    joint's law, offline, in this process."""
+    scenario = load_scenario(scenario_name, {"timing.duration_s": n_steps / 1000.0})
+    loop = ClosedLoop(scenario)
+    plant, controller = loop.plant, loop.controller
+    dynamics = laws = 0
+    for _ in range(n_steps):
+        t = plant.time_s
+        refs = [ref.sample(t) for ref in scenario.references]
+        started = time.perf_counter_ns()
+        outputs = controller.compute(t, plant.positions(), plant.velocities(), refs,
+                                     plant.period_s)
+        middle = time.perf_counter_ns()
+        plant.advance([o.effort for o in outputs])
+        dynamics += time.perf_counter_ns() - middle
+        laws += middle - started
+    return dynamics / n_steps / 1e3, laws / n_steps / 1e3
+
+
+def joint_scaling(n_steps: int) -> None:
+    """Throughput and CPU per step against the number of joints, a process per node and
+    composed, each beside the bare transport with as many controllers; and the split of a
+    composed step's CPU."""
+    for name in ("sim4_all", "puma6_all"):
+        joints = list(load_scenario(name).joint_names)
+        bare = bare_limit(n_steps, joints)
+        processes = alone(name, n_steps / 1000.0)
+        bare_one = bare_limit(n_steps, joints, composed=True)
+        composed = alone(name, n_steps / 1000.0, composed=True)
+        dynamics, laws = offline_split(name, min(n_steps, 2000))
+        cpu, messages = composed["process_cpu_us_per_step"], bare_one["process_cpu_us_per_step"]
+        ratio = processes["steps_per_wall_s"] / bare["steps_per_wall_s"]
+        ratio_one = composed["steps_per_wall_s"] / bare_one["steps_per_wall_s"]
+        print(f"{len(joints)} joints ({name}): a process per node "
+              f"{processes['steps_per_wall_s']:.0f} steps/s (plant process "
+              f"{processes['process_cpu_us_per_step']:.0f} us of CPU per step), bare "
+              f"transport {bare['steps_per_wall_s']:.0f} (bare plant "
+              f"{bare['process_cpu_us_per_step']:.0f} us), ratio {ratio:.2f}; composed "
+              f"{composed['steps_per_wall_s']:.0f} steps/s, in-process bare "
+              f"{bare_one['steps_per_wall_s']:.0f}, ratio {ratio_one:.2f}", flush=True)
+        print(f"{len(joints)} joints, where a composed step's {cpu:.0f} us of CPU go: messages "
+              f"(the in-process bare transport) {messages:.0f} us, plant dynamics "
+              f"{dynamics:.0f} us and laws {laws:.0f} us (offline, hot), the nodes' other "
+              f"work and cold caches {cpu - messages - dynamics - laws:.0f} us", flush=True)
 
 
 def realtime_row(label: str, figures: dict[str, float]) -> str:
     return (f"{label}: {figures['steps_per_wall_s']:.0f} ticks/s, deadline-miss rate "
-            f"{figures['deadline_miss_rate']:.4f} (target < 0.005), latency p50/p99/max "
+            f"{figures['deadline_miss_rate']:.4f}, latency p50/p99/max "
             f"{figures['latency_us_p50']:.0f}/{figures['latency_us_p99']:.0f}/"
             f"{figures['latency_us_max']:.0f} us, plant process CPU "
             f"{figures['process_cpu_us_per_step']:.0f} us per tick"
@@ -231,9 +338,9 @@ def realtime_rounds(scenario: str, seconds: float, periods: list[float],
             policy = f"SCHED_FIFO {priority}" if priority else "default scheduler"
             print(realtime_row(f"realtime {rate}, bare transport, {policy}", bare_limit(
                 n_ticks, joints, period, priority)), flush=True)
-            print(realtime_row(f"realtime {rate}, {scenario}, 4 processes, {policy}",
-                               four_processes(scenario, seconds, "realtime", period,
-                                              realtime_priority=priority)), flush=True)
+            print(realtime_row(f"realtime {rate}, {scenario}, a process per node, {policy}",
+                               alone(scenario, seconds, "realtime", period,
+                                     realtime_priority=priority)), flush=True)
     for priority in priorities:
         policy = f"SCHED_FIFO {priority}" if priority else "default scheduler"
         label = f"realtime 1 kHz {scenario} through the bring-up (+ collector), {policy}"
@@ -257,40 +364,57 @@ def main() -> None:
     parser.add_argument("--realtime-s", type=float, default=3.0)
     parser.add_argument("--realtime-periods", default="0.001,0.002",
                         help="comma-separated control periods of the realtime runs, s")
+    parser.add_argument("--composed-realtime-runs", type=int, default=5)
+    parser.add_argument("--composed-realtime-s", type=float, default=10.0)
     # sim1_p1's thesis gains are at the sampled-data limit at 1 ms (docs/comparison.md):
     # the efforts a deadline miss holds one more period are enough to make it diverge.
     # sim1_p3 has the margin to run to the end, so its miss rate is over the whole run.
     parser.add_argument("--realtime-scenario", default="sim1_p3")
-    parser.add_argument("--lockstep-only", action="store_true",
-                        help="only the lockstep rounds (no realtime runs)")
-    parser.add_argument("--realtime-only", action="store_true",
-                        help="only the realtime runs and the controller step outside ROS")
+    parts = parser.add_mutually_exclusive_group()
+    parts.add_argument("--lockstep-only", action="store_true",
+                       help="only the lockstep rounds, a process per node")
+    parts.add_argument("--realtime-only", action="store_true",
+                       help="only the realtime runs, a process per node, and the "
+                       "controller step outside ROS")
+    parts.add_argument("--composed-only", action="store_true",
+                       help="only the composed lockstep rounds and realtime runs")
+    parts.add_argument("--joints-only", action="store_true",
+                       help="only the throughput against the number of joints")
     parser.add_argument("--realtime-priority", type=int, default=50,
                         help="SCHED_FIFO priority of the realtime runs repeated under it "
                         "(0: only the default scheduler); skipped where not permitted")
     args = parser.parse_args()
     os.environ.setdefault("ROS_DOMAIN_ID", "222")
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()}")
+    print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()}", flush=True)
     joints = list(load_scenario("sim4_all").joint_names)
-    if not args.realtime_only:
-        lockstep_rounds(args.rounds, args.steps, joints)
-    if args.lockstep_only:
-        return
+    only = args.lockstep_only or args.realtime_only or args.composed_only or args.joints_only
     priorities = [0]
     if args.realtime_priority and scheduling.fifo_permitted(args.realtime_priority):
         priorities.append(args.realtime_priority)
     elif args.realtime_priority:
         print(f"SCHED_FIFO {args.realtime_priority} is not permitted here: those runs "
               "are skipped", flush=True)
-    realtime_rounds(args.realtime_scenario, args.realtime_s,
-                    [float(p) for p in args.realtime_periods.split(",")], joints, priorities)
-    p50, p99 = law_compute_us()
-    print(f"controller step (lookup + law) outside ROS: p50 {p50:.2f} us, "
-          f"p99 {p99:.2f} us (target < 20 us)")
-    p50, p99 = law_compute_us(n_steps=1500, evict=True)
-    print(f"the same, caches evicted before each step (as in a loaded node): p50 "
-          f"{p50:.2f} us, p99 {p99:.2f} us", flush=True)
+    if args.lockstep_only or not only:
+        lockstep_rounds(args.rounds, args.steps, joints)
+    if args.realtime_only or not only:
+        realtime_rounds(args.realtime_scenario, args.realtime_s,
+                        [float(p) for p in args.realtime_periods.split(",")], joints,
+                        priorities)
+        p50, p99 = law_compute_us()
+        print(f"controller step (lookup + law) outside ROS: p50 {p50:.2f} us, "
+              f"p99 {p99:.2f} us (target < 20 us)")
+        p50, p99 = law_compute_us(n_steps=1500, evict=True)
+        print(f"the same, caches evicted before each step (as in a loaded node): p50 "
+              f"{p50:.2f} us, p99 {p99:.2f} us", flush=True)
+    if args.joints_only or not only:
+        joint_scaling(args.steps)
+    if args.composed_only or not only:
+        composed_realtime_runs(args.realtime_scenario, args.composed_realtime_runs,
+                               args.composed_realtime_s, joints, priorities)
+        closing = composed_lockstep_rounds(args.rounds, args.steps, joints)
+        print(f"machine at the end: load average {os.getloadavg()}", flush=True)
+        print(closing, flush=True)
 
 
 if __name__ == "__main__":

@@ -5,10 +5,12 @@ never how fast anything is."""
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from rclpy.node import Node
 
 from adaptive_joint_ctrl.interface import conversions
@@ -16,7 +18,7 @@ from adaptive_joint_ctrl.interface import conversions
 BENCHMARKS = Path(__file__).resolve().parents[2] / "benchmarks"
 sys.path.insert(0, str(BENCHMARKS))
 from ros_bare_transport import BarePlant  # noqa: E402
-from ros_lockstep_benchmark import bare_limit  # noqa: E402
+from ros_lockstep_benchmark import bare_limit, composed_lockstep_rounds  # noqa: E402
 
 
 def test_node_overhead_runs_and_prints_every_figure(domain_id):
@@ -50,7 +52,15 @@ def test_the_bare_plant_steps_on_answers_to_its_current_step_only(context):
     assert plant.step == 1 and answered == {"elbow"}
 
 
-def test_the_bare_transport_runs_and_prints_its_figures(domain_id):
-    figures = bare_limit(200, ["shoulder", "elbow"])
+@pytest.mark.parametrize("composed", [False, True])
+def test_the_bare_transport_runs_and_prints_its_figures(composed, domain_id):
+    figures = bare_limit(200, ["shoulder", "elbow"], composed=composed)
     assert figures["steps_per_wall_s"] > 0.0
     assert {"process_cpu_us_per_step", "state_resends"} <= set(figures)
+
+
+def test_the_composed_benchmark_prints_its_closing_line(domain_id):
+    """One short round of arm_container against the in-process bare transport."""
+    line = composed_lockstep_rounds(1, 3000, ["shoulder", "elbow"])
+    assert re.fullmatch(r"composed lockstep sim4_all: median \d+ steps/s = \d+\.\d\dx real "
+                        r"time; ratio \d+\.\d\d of the in-process bare transport", line), line
