@@ -141,6 +141,9 @@ class PlantSimNode(Node):
             self._loop_timer = self.create_timer(0.02, self._check_timeout,
                                                  clock=self._steady)
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        # Read on every step: kept here, not looked up per step.
+        self._ack_every_steps = cfg["ack_every_steps"]
+        self.add_post_set_parameters_callback(self._on_parameters_set)
         self.get_logger().info(
             f"{cfg['timing_mode']} plant, joints {list(self.joint_names)}, period "
             f"{cfg['control_period']} s, {self.n_steps or 'unbounded'} steps, "
@@ -410,6 +413,11 @@ class PlantSimNode(Node):
                 return SetParametersResult(successful=False, reason=f"{param.name}: {reason}")
         return SetParametersResult(successful=True)
 
+    def _on_parameters_set(self, params: list) -> None:
+        for param in params:
+            if param.name == "ack_every_steps":
+                self._ack_every_steps = param.value
+
     # --- the step --------------------------------------------------------------------
 
     def _safe_torque(self, j: int) -> float:
@@ -421,8 +429,12 @@ class PlantSimNode(Node):
         return self._last_applied[j]
 
     def _try_advance(self) -> None:
-        if self.started and not self.finished and all(
-                j in self._efforts or j in self._conflicted for j in self.joint_names):
+        # Every joint answered (the usual case, checked first) or has the safe action.
+        n = len(self.joint_names)
+        if self.started and not self.finished and (
+                len(self._efforts) == n and not self._conflicted
+                or len(self._efforts) + len(self._conflicted) >= n
+                and all(j in self._efforts or j in self._conflicted for j in self.joint_names)):
             self._advance(self._lockstep_efforts())
 
     def _lockstep_efforts(self) -> list[float]:
@@ -584,12 +596,15 @@ class PlantSimNode(Node):
                 record.stamp_ns, record.positions, record.velocities, record.efforts))
 
     def _diverged(self) -> bool:
-        return not all(abs(v) < DIVERGENCE_SPEED_RAD_S for v in self.stepper.velocities())
+        for velocity in self.stepper.velocities():
+            if not -DIVERGENCE_SPEED_RAD_S < velocity < DIVERGENCE_SPEED_RAD_S:  # NaN too
+                return True
+        return False
 
     def _publish_state(self) -> None:
         k = self.stepper.step_index
         stamp_ns = k * self.period_ns
-        ack = self.get_parameter("ack_every_steps").value
+        ack = self._ack_every_steps
         if ack and k and k % ack == 0 and not self.realtime:
             self._states_pub.wait_for_all_acked(
                 Duration(seconds=self.get_parameter("ack_timeout").value))

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, MutableSequence, Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from builtin_interfaces.msg import Duration as DurationMsg
 from builtin_interfaces.msg import Time as TimeMsg
@@ -27,7 +28,8 @@ from adaptive_joint_ctrl.core.reference import ReferenceSample
 from adaptive_joint_ctrl.core.trajectory import Trajectory, TrajectoryPoint
 
 __all__ = ["BadInput", "Clock", "ClockBuffer", "ControllerStateBuffer", "DiagnosticArray",
-           "EffortBuffer", "JointState", "JointStateBuffer", "JointTrajectory"]
+           "EffortBuffer", "JointState", "JointStateBuffer", "JointTrajectory",
+           "ReferenceChunkBuffer"]
 
 NS_PER_S = 1_000_000_000
 
@@ -205,8 +207,7 @@ def _single_name(msg_names: Sequence[str], joint: str, what: str) -> None:
         raise BadInput(WRONG_JOINT, f"{what} names {list(msg_names)}, expected [{joint!r}]")
 
 
-@dataclass(frozen=True)
-class JointSampleMsg:
+class JointSampleMsg(NamedTuple):
     """One joint's measured state: stamp (ns), position (rad), velocity (rad/s)."""
 
     stamp_ns: int
@@ -215,14 +216,25 @@ class JointSampleMsg:
 
 
 def parse_single_joint_state(msg: JointState, joint: str) -> JointSampleMsg:
-    """``/<joint>/joint_state`` (one entry) to a validated sample."""
-    _single_name(msg.name, joint, "joint_state")
-    if len(msg.position) != 1 or len(msg.velocity) != 1:
+    """``/<joint>/joint_state`` (one entry) to a validated sample.
+
+    A controller's per-step input: the checks are written out and the sample built by
+    ``tuple.__new__``, without a Python frame more than needed (each costs several us
+    when the caches are cold, as they are in a loaded node).
+    """
+    names = msg.name
+    if len(names) != 1 or names[0] != joint:
+        _single_name(names, joint, "joint_state")
+    positions, velocities = msg.position, msg.velocity
+    if len(positions) != 1 or len(velocities) != 1:
         raise BadInput(BAD_ARRAYS, f"joint_state needs one position and one velocity, got "
-                                   f"{len(msg.position)} and {len(msg.velocity)}")
-    position, velocity = msg.position[0], msg.velocity[0]
-    _finite((position, velocity), "joint_state")
-    return JointSampleMsg(time_to_ns(msg.header.stamp), position, velocity)
+                                   f"{len(positions)} and {len(velocities)}")
+    position, velocity = positions[0], velocities[0]
+    if not (math.isfinite(position) and math.isfinite(velocity)):
+        _finite((position, velocity), "joint_state")
+    stamp = msg.header.stamp
+    return tuple.__new__(JointSampleMsg, (stamp.sec * NS_PER_S + stamp.nanosec, position,
+                                          velocity))
 
 
 def effort_msg(stamp_ns: int, joint: str, effort: float) -> JointState:
@@ -235,13 +247,19 @@ def effort_msg(stamp_ns: int, joint: str, effort: float) -> JointState:
 
 
 def parse_effort(msg: JointState, joint: str) -> tuple[int, float]:
-    """``/<joint>/effort`` to ``(stamp_ns, effort)``."""
-    _single_name(msg.name, joint, "effort")
-    if len(msg.effort) != 1:
-        raise BadInput(BAD_ARRAYS, f"effort message needs one effort, got {len(msg.effort)}")
-    effort = msg.effort[0]
-    _finite((effort,), "effort")
-    return time_to_ns(msg.header.stamp), effort
+    """``/<joint>/effort`` to ``(stamp_ns, effort)`` (the plant's per-step input: written
+    out like ``parse_single_joint_state``)."""
+    names = msg.name
+    if len(names) != 1 or names[0] != joint:
+        _single_name(names, joint, "effort")
+    efforts = msg.effort
+    if len(efforts) != 1:
+        raise BadInput(BAD_ARRAYS, f"effort message needs one effort, got {len(efforts)}")
+    effort = efforts[0]
+    if not math.isfinite(effort):
+        _finite((effort,), "effort")
+    stamp = msg.header.stamp
+    return stamp.sec * NS_PER_S + stamp.nanosec, effort
 
 
 @dataclass(frozen=True)
@@ -339,6 +357,37 @@ def reference_msg(joint: str, stamp_ns: int, times_ns: Sequence[int],
         points.append(point)
     msg.points = points
     return msg
+
+
+class ReferenceChunkBuffer:
+    """One reusable one-joint ``JointTrajectory`` of ``n_points`` points with positions,
+    velocities and accelerations: the reference generator's chunk, refilled in place
+    (like ``JointStateBuffer``; a new message costs a ``JointTrajectoryPoint`` and a
+    ``Duration`` per point)."""
+
+    def __init__(self, joint: str, n_points: int) -> None:
+        self._joint = joint
+        self._msg = JointTrajectory()
+        self._msg.joint_names = [joint]
+        self._msg.points = [JointTrajectoryPoint(positions=[0.0], velocities=[0.0],
+                                                 accelerations=[0.0])
+                            for _ in range(n_points)]
+        self._points = [(p.positions, p.velocities, p.accelerations, p.time_from_start)
+                        for p in self._msg.points]
+
+    def fill(self, stamp_ns: int, times_ns: Sequence[int],
+             samples: Sequence[ReferenceSample]) -> JointTrajectory:
+        """``reference_msg(joint, stamp_ns, times_ns, samples)``, in this buffer when the
+        number of points is its own (else a new message)."""
+        if len(times_ns) != len(self._points) or len(samples) != len(self._points):
+            return reference_msg(self._joint, stamp_ns, times_ns, samples)
+        stamp = self._msg.header.stamp
+        stamp.sec, stamp.nanosec = divmod(stamp_ns, NS_PER_S)
+        for (position, velocity, acceleration, offset), t_ns, sample in zip(
+                self._points, times_ns, samples):
+            position[0], velocity[0], acceleration[0] = sample
+            offset.sec, offset.nanosec = divmod(t_ns - stamp_ns, NS_PER_S)
+        return self._msg
 
 
 def _fields_of(point: JointTrajectoryPoint, index: int) -> tuple[int, int, int]:

@@ -86,6 +86,8 @@ class ReferenceGeneratorNode(Node):
         depth = chunks_kept(values)
         self._pubs = {j: publisher(self, topics.reference(j), depth=depth)
                       for j in self.joints}
+        self._chunks = {j: conversions.ReferenceChunkBuffer(j, self._chunk_steps)
+                        for j in self.joints}
         self._sources = self._build_sources(values)
         self._next_k = 0
         self._clock_ns = self._now_ns()
@@ -127,8 +129,7 @@ class ReferenceGeneratorNode(Node):
         times = [k * self._period_ns for k in steps]
         for joint in self.joints:
             samples = [self._sample(joint, k) for k in steps]
-            self._pubs[joint].publish(conversions.reference_msg(joint, times[0], times,
-                                                                samples))
+            self._pubs[joint].publish(self._chunks[joint].fill(times[0], times, samples))
         self.diagnostics.count("publications")
 
     def _sample(self, joint: str, k: int) -> ReferenceSample:
