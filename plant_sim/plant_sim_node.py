@@ -440,6 +440,8 @@ class PlantSimNode(Node):
     def _lockstep_efforts(self) -> list[float]:
         """Every joint's effort; a joint in conflict (two efforts, two publishers) gets
         the safe action."""
+        if not self._conflicted and len(self._efforts) == len(self.joint_names):
+            return [self._efforts[name] for name in self.joint_names]
         efforts = []
         for j, name in enumerate(self.joint_names):
             if name in self._efforts and name not in self._conflicted:

@@ -79,6 +79,8 @@ COUPLED_HISTORY = 16
 # that the stream still has a publisher (else its last point is held), s.
 WAIT_CHECK_S = 0.02
 SUCCESS = TransitionCallbackReturn.SUCCESS
+# The thread's CPU time of a step is read every this many steps (compute_cpu_us_*).
+CPU_SAMPLE_STEPS = 8
 
 
 class JointControllerNode(LifecycleNode):
@@ -108,6 +110,7 @@ class JointControllerNode(LifecycleNode):
         # the preemptions of a loaded machine (docs/performance.md).
         self._compute_ns = LogHistogram()
         self._compute_cpu_ns = LogHistogram()
+        self._steps_to_cpu_sample = 0
         self.diagnostics = NodeDiagnostics(self, BAD_KEYS, OTHER_KEYS,
                                            refresh=self._report_timing,
                                            error_keys=ERROR_KEYS)
@@ -413,8 +416,10 @@ class JointControllerNode(LifecycleNode):
         self._previous_stamp_ns = None
 
     def _step(self, sample: conversions.JointSampleMsg) -> None:
-        # The CPU clock outside the wall window: reading it is a system call (no vDSO).
-        cpu_started = time.thread_time_ns()
+        # The CPU clock outside the wall window, and only every CPU_SAMPLE_STEPS-th step:
+        # reading it is a system call (no vDSO), 2-5 us a read here, twice a step.
+        sampled = not self._steps_to_cpu_sample
+        cpu_started = time.thread_time_ns() if sampled else 0
         started = time.perf_counter_ns()
         # No Python frame from here to the law where it can be helped: each costs several
         # us when the caches are cold, as they are in a loaded node (docs/performance.md).
@@ -454,9 +459,12 @@ class JointControllerNode(LifecycleNode):
             self._refuse(sample, out)
             return
         elapsed_ns = time.perf_counter_ns() - started
-        cpu_ns = time.thread_time_ns() - cpu_started
+        if sampled:
+            self._compute_cpu_ns.add(time.thread_time_ns() - cpu_started)
+            self._steps_to_cpu_sample = CPU_SAMPLE_STEPS - 1
+        else:
+            self._steps_to_cpu_sample -= 1
         self._compute_ns.add(elapsed_ns)
-        self._compute_cpu_ns.add(cpu_ns)
         self._last_stamp_ns = sample.stamp_ns
         self._previous_stamp_ns = sample.stamp_ns
         self._effort_pub.publish(self._effort_buffer.effort(sample.stamp_ns, out.effort))
@@ -490,6 +498,7 @@ class JointControllerNode(LifecycleNode):
         self._clear_stamps()
         self._compute_ns.reset()
         self._compute_cpu_ns.reset()
+        self._steps_to_cpu_sample = 0
         self.diagnostics.counters.reset(keep=("resets",))
         self.diagnostics.count("resets")
         response.success = True

@@ -114,10 +114,14 @@ class LogHistogram:
     def add(self, value: float) -> None:
         """Record one sample (> 0; smaller values count in the lowest bin)."""
         index = int(math.log(value) / self._log_base) if value >= 1.0 else 0
-        self._bins[index] = self._bins.get(index, 0) + 1
+        bins = self._bins
+        bins[index] = bins.get(index, 0) + 1
         self.count += 1
-        self.min = min(self.min, value)
-        self.max = max(self.max, value)
+        # Comparisons, not min() and max(): two calls fewer on every step's path.
+        if value < self.min:
+            self.min = value
+        if value > self.max:
+            self.max = value
 
     def quantile(self, fraction: float) -> float:
         """The ``fraction`` quantile (0..1): the geometric middle of its bin, clamped to
