@@ -83,8 +83,11 @@ class PlantStepper:
                        ) -> tuple[tuple[float, ...], tuple[float, ...], int]:
         """Actuator torque after the plant's limits, the external torque, and the number of
         joints clamped at time ``t``."""
-        limited = [saturate(u, lim) for u, lim in zip(efforts, self.effort_limits)]
         external = self.schedule.external_torque(t)
+        limits = self.effort_limits
+        if limits.count(None) == len(limits):  # no limits: nothing to clamp, per step
+            return tuple(efforts), external, 0
+        limited = [saturate(u, lim) for u, lim in zip(efforts, limits)]
         actuator = tuple(u for u, _ in limited)
         return actuator, external, sum(1 for _, sat in limited if sat)
 
