@@ -280,7 +280,7 @@ def release_context(context: object, executor: object = None,
 
     ``rclpy.try_shutdown`` alone leaves the participant alive until every node on it is
     destroyed: its readers stay matched to the next run's publishers in the same domain
-    and slow that run down (docs/performance.md, "Results after the participant fix").
+    and slow that run down (docs/performance.md, "Measured design choices").
     """
     release_nodes(executor, nodes)
     context.try_shutdown()
