@@ -303,7 +303,7 @@ def joint_scaling(n_steps: int) -> None:
         processes = alone(name, n_steps / 1000.0)
         bare_one = bare_limit(n_steps, joints, composed=True)
         composed = alone(name, n_steps / 1000.0, composed=True)
-        dynamics, laws = offline_split(name, min(n_steps, 2000))
+        dynamics, laws = offline_split(name, n_steps)
         cpu, messages = composed["process_cpu_us_per_step"], bare_one["process_cpu_us_per_step"]
         ratio = processes["steps_per_wall_s"] / bare["steps_per_wall_s"]
         ratio_one = composed["steps_per_wall_s"] / bare_one["steps_per_wall_s"]
