@@ -225,7 +225,8 @@ def lockstep_rounds(rounds: int, n_steps: int, joints: list[str]) -> None:
           f"{statistics.median(bringup):.0f} steps/s", flush=True)
 
 
-def composed_lockstep_rounds(rounds: int, n_steps: int, joints: list[str]) -> str:
+def composed_lockstep_rounds(rounds: int, n_steps: int, joints: list[str],
+                             scenario: str = "sim4_all") -> str:
     """Interleaved A/B rounds, the order swapped every round: ``arm_container`` alone and
     the in-process bare transport. Returns the closing line (printed last by ``main``)."""
     composed, ratios = [], []
@@ -233,7 +234,7 @@ def composed_lockstep_rounds(rounds: int, n_steps: int, joints: list[str]) -> st
         runs = {}
         for kind in (("bare", "composed") if round_ % 2 == 0 else ("composed", "bare")):
             runs[kind] = (bare_limit(n_steps, joints, composed=True) if kind == "bare" else
-                          alone("sim4_all", n_steps / 1000.0, composed=True))
+                          alone(scenario, n_steps / 1000.0, composed=True))
         composed.append(runs["composed"]["steps_per_wall_s"])
         ratios.append(composed[-1] / runs["bare"]["steps_per_wall_s"])
         print(f"composed round {round_ + 1}: arm_container {composed[-1]:.0f} steps/s, "
@@ -242,7 +243,7 @@ def composed_lockstep_rounds(rounds: int, n_steps: int, joints: list[str]) -> st
               f"{runs['bare']['process_cpu_us_per_step']:.0f} us; ratio {ratios[-1]:.2f}",
               flush=True)
     median = statistics.median(composed)
-    return (f"composed lockstep sim4_all: median {median:.0f} steps/s = {median / 1000:.2f}x "
+    return (f"composed lockstep {scenario}: median {median:.0f} steps/s = {median / 1000:.2f}x "
             f"real time; ratio {statistics.median(ratios):.2f} of the in-process bare "
             "transport")
 

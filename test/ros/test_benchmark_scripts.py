@@ -60,7 +60,8 @@ def test_the_bare_transport_runs_and_prints_its_figures(composed, domain_id):
 
 
 def test_the_composed_benchmark_prints_its_closing_line(domain_id):
-    """One short round of arm_container against the in-process bare transport."""
-    line = composed_lockstep_rounds(1, 3000, ["shoulder", "elbow"])
-    assert re.fullmatch(r"composed lockstep sim4_all: median \d+ steps/s = \d+\.\d\dx real "
+    """One short round of arm_container against the in-process bare transport (sim1_p1:
+    sim4_all's events need 3 s)."""
+    line = composed_lockstep_rounds(1, 300, ["shoulder", "elbow"], "sim1_p1")
+    assert re.fullmatch(r"composed lockstep sim1_p1: median \d+ steps/s = \d+\.\d\dx real "
                         r"time; ratio \d+\.\d\d of the in-process bare transport", line), line
