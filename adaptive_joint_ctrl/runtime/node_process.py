@@ -20,6 +20,10 @@ from adaptive_joint_ctrl.runtime.diagnostics import NodeDiagnostics
 from adaptive_joint_ctrl.runtime.params import declare
 
 TEAR_DOWN_LIMIT_S = 5.0
+# The backstop of the watchdog thread, which needs the GIL: a tear-down hung in a C call
+# that holds it (an rclpy destroy waiting on its own lock) starves that thread. Past this,
+# faulthandler's C thread prints the stacks and ends the process with status 1.
+TEAR_DOWN_BACKSTOP_S = TEAR_DOWN_LIMIT_S + 2.0
 
 
 TEAR_DOWN_ABANDONED = "tear-down abandoned"
@@ -127,8 +131,9 @@ def spin_nodes(build: Callable[[], Sequence[Node]], args: list[str] | None = Non
     arrive (``StopSignals``). ``build`` destroys what it built before it raises.
     It ends the process itself once the executor existed (see the comment there), so
     call it only as a process's entry point. A tear-down that hangs is abandoned after
-    ``TEAR_DOWN_LIMIT_S`` with every thread's stack on stderr (``_bound_tear_down``);
-    SIGUSR1 prints them at any time.
+    ``TEAR_DOWN_LIMIT_S`` with every thread's stack on stderr (``_bound_tear_down``), or,
+    if it holds the GIL, after ``TEAR_DOWN_BACKSTOP_S`` with status 1; SIGUSR1 prints
+    the stacks at any time.
     """
     import rclpy
     import rclpy.experimental
@@ -174,7 +179,9 @@ def spin_nodes(build: Callable[[], Sequence[Node]], args: list[str] | None = Non
         # the invalid context: that is a clean stop.
     finally:
         stopping.set()
+        faulthandler.dump_traceback_later(TEAR_DOWN_BACKSTOP_S, exit=True)
         _tear_down(executor, nodes)
+        faulthandler.cancel_dump_traceback_later()
         torn_down.set()
     if executor is not None:
         # A signal that lands while the node is being added leaves callbacks registered,

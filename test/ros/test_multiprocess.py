@@ -16,7 +16,11 @@ from adaptive_joint_ctrl.bringup.run import BringUp
 from adaptive_joint_ctrl.bringup.supervision import executable
 from adaptive_joint_ctrl.core.scenario import load_scenario
 from adaptive_joint_ctrl.core.simulation import simulate
-from adaptive_joint_ctrl.runtime.node_process import TEAR_DOWN_ABANDONED, TEAR_DOWN_LIMIT_S
+from adaptive_joint_ctrl.runtime.node_process import (
+    TEAR_DOWN_ABANDONED,
+    TEAR_DOWN_BACKSTOP_S,
+    TEAR_DOWN_LIMIT_S,
+)
 from adaptive_joint_ctrl.testing import reaped
 
 BIN = Path(sys.executable).parent
@@ -114,6 +118,22 @@ def test_a_hung_tear_down_is_abandoned_with_the_stacks(domain_id):
     assert proc.returncode == 0, output
     assert TEAR_DOWN_ABANDONED in output
     assert "in destroy_node" in output  # the hung thread's stack
+
+
+def test_a_tear_down_hung_holding_the_gil_ends_with_status_1(domain_id):
+    """The watchdog thread cannot run while the main thread holds the GIL in a C call
+    (``PyDLL`` keeps it across ``sleep``): faulthandler's backstop ends the process."""
+    holds_the_gil = HANGING_NODE.replace("threading.Event().wait()",
+                                         "__import__('ctypes').PyDLL(None).sleep(600)")
+    proc = subprocess.Popen([sys.executable, "-c", holds_the_gil], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    with reaped(proc):
+        assert "spinning" in proc.stdout.readline()
+        proc.send_signal(signal.SIGINT)
+        output, _ = proc.communicate(timeout=TEAR_DOWN_BACKSTOP_S + 20)
+    assert proc.returncode == 1, output
+    assert TEAR_DOWN_ABANDONED not in output  # its thread never got the GIL
+    assert "Timeout" in output and "in destroy_node" in output, output
 
 
 def test_refused_configuration_fails_loudly(domain_id):
