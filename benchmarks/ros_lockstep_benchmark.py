@@ -85,7 +85,7 @@ def closing_figures(line: str) -> dict[str, float]:
     """The plant's closing log line to its figures (see PlantSimNode._finish)."""
     patterns = {"steps_per_wall_s": r"\((\d+) steps per wall second",
                 "process_cpu_us_per_step": r"(\d+) us of process CPU per step",
-                "deadline_miss_rate": r"\(rate ([\d.]+)\)",
+                "deadline_miss_rate": r"\(rate ([\d.]+)[,)]",
                 "latency_us": r"latency p50/p99/max ([\d.]+/[\d.]+/[\d.]+) us"}
     figures: dict[str, float] = {"diverged": float(line.startswith("diverged"))}
     for key, pattern in patterns.items():

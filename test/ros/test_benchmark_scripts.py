@@ -18,7 +18,7 @@ from adaptive_joint_ctrl.interface import conversions
 BENCHMARKS = Path(__file__).resolve().parents[2] / "benchmarks"
 sys.path.insert(0, str(BENCHMARKS))
 from ros_bare_transport import BarePlant  # noqa: E402
-from ros_lockstep_benchmark import bare_limit, composed_lockstep_rounds  # noqa: E402
+from ros_lockstep_benchmark import alone, bare_limit, composed_lockstep_rounds  # noqa: E402
 
 
 def test_node_overhead_runs_and_prints_every_figure(domain_id):
@@ -65,3 +65,11 @@ def test_the_composed_benchmark_prints_its_closing_line(domain_id):
     line = composed_lockstep_rounds(1, 300, ["shoulder", "elbow"], "sim1_p1")
     assert re.fullmatch(r"composed lockstep sim1_p1: median \d+ steps/s = \d+\.\d\dx real "
                         r"time; ratio \d+\.\d\d of the in-process bare transport", line), line
+
+
+def test_a_realtime_round_reads_every_figure_of_the_plants_closing_line(domain_id):
+    """The parser follows the plant's closing line (a changed line broke the realtime part
+    of the benchmark once, after its lockstep part had run for minutes)."""
+    figures = alone("sim1_p3", 0.2, "realtime", composed=True)
+    assert {"steps_per_wall_s", "process_cpu_us_per_step", "deadline_miss_rate",
+            "latency_us_p50", "latency_us_p99", "latency_us_max"} <= set(figures), figures
