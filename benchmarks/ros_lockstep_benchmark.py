@@ -25,6 +25,7 @@ import argparse
 import json
 import os
 import re
+import shutil
 import statistics
 import subprocess
 import sys
@@ -115,6 +116,11 @@ def wait_for_line(log: Path, text: str, timeout_s: float) -> str:
     raise RuntimeError(f"{log.name} did not log {text!r} within {timeout_s} s")
 
 
+class RunFailed(RuntimeError):
+    """A run of the nodes alone ended neither finished nor diverged (a lost controller,
+    say): reported in its round, which is left out of the medians."""
+
+
 def alone(name: str, duration: float, mode: str = "lockstep", period_s: float | None = None,
           plant_step: str = "auto", realtime_priority: int = 0, composed: bool = False
           ) -> dict[str, float]:
@@ -145,7 +151,12 @@ def alone(name: str, duration: float, mode: str = "lockstep", period_s: float | 
             log = CONTAINER_EXECUTABLE if composed else "plant_sim"
             closing = wait_for_line(Path(out) / "logs" / f"{log}.log", " steps per wall "
                                     "second", 120.0 + 2 * duration)
-            return closing_figures(re.search(r"(finished|diverged).*", closing).group(0))
+            ended = re.search(r"(finished|diverged).*", closing)
+            if ended is None:
+                kept = Path(tempfile.mkdtemp(prefix="benchmark_failed_run_"))
+                shutil.copytree(Path(out) / "logs", kept / "logs")
+                raise RunFailed(f"{name}: {closing.strip()} (logs in {kept / 'logs'})")
+            return closing_figures(ended.group(0))
         finally:
             stop_children(children)
 
@@ -202,7 +213,11 @@ def lockstep_rounds(rounds: int, n_steps: int, joints: list[str]) -> None:
     system, bare, bringup = [], [], []
     for round_ in range(rounds):
         bare_run = bare_limit(n_steps, joints)
-        run = alone("sim4_all", n_steps / 1000.0)
+        try:
+            run = alone("sim4_all", n_steps / 1000.0)
+        except RunFailed as failure:
+            print(f"round {round_ + 1}: FAILED, left out: {failure}", flush=True)
+            continue
         system.append(run["steps_per_wall_s"])
         bare_after = bare_limit(n_steps, joints)
         bare.append(0.5 * (bare_run["steps_per_wall_s"] + bare_after["steps_per_wall_s"]))
@@ -216,6 +231,9 @@ def lockstep_rounds(rounds: int, n_steps: int, joints: list[str]) -> None:
               f"plant process CPU per step {run['process_cpu_us_per_step']:.0f} us (bare "
               f"{bare_cpu:.0f} us); bring-up with its collector {bringup[-1]:.0f} steps/s; "
               + "; ".join(f"{k} {v}" for k, v in diag.items() if "compute" in k), flush=True)
+    if not system:
+        print("lockstep sim4_all, a process per node: every round failed", flush=True)
+        return
     s, b = statistics.median(system), statistics.median(bare)
     ratios = [x / y for x, y in zip(system, bare)]
     print(f"lockstep sim4_all, a process per node: median {s:.0f} steps/s = {s / 1000:.2f}x "
