@@ -6,8 +6,9 @@ this process: the part of the lockstep ratio that is ours to cut.
 The multi-process figures (``ros_lockstep_benchmark.py``) move with the machine by up
 to 40 % between two runs a minute apart; this one leaves out the deliveries and the
 wake-ups, which both sides share, and times the rest. It calls each node's subscription
-callbacks directly, as its executor would, with the messages the transport would have
-delivered:
+callbacks directly, as its executor would, with what the transport would have
+delivered (serialized, untimed, for the nodes' per-step inputs, which they take so; the
+bare nodes' messages, whose deserializing is then left out of their figure):
 
 - the plant: ``plant_sim`` on ``sim4_all`` against ``ros_bare_transport.BarePlant``,
   one step = every joint's effort, then the next state and the step's records
@@ -34,6 +35,7 @@ import rclpy
 import rclpy.experimental
 from rclpy.context import Context
 from rclpy.node import Node
+from rclpy.serialization import serialize_message
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from ros_bare_transport import BareController, BarePlant  # noqa: E402
@@ -70,7 +72,8 @@ def node_params(name: str) -> dict:
     return dict(node_values(scenario)[name])
 
 
-def plant_steps(context: Context) -> tuple[Callable[[int], None], Callable[[int], None]]:
+def plant_steps(context: Context, n_total: int
+                ) -> tuple[Callable[[int], None], Callable[[int], None]]:
     """(node step, bare step): both joints' efforts for the awaited stamp."""
     from plant_sim.plant_sim_node import PlantSimNode
 
@@ -80,10 +83,13 @@ def plant_steps(context: Context) -> tuple[Callable[[int], None], Callable[[int]
     plant._publish_state()
     buffers = [conversions.EffortBuffer(j) for j in plant.joint_names]
 
-    def node_step(_k: int) -> None:
-        stamp = plant._awaiting_ns
-        for joint, buffer in zip(plant.joint_names, buffers):
-            plant._on_effort(joint, buffer.effort(stamp, 1.0))
+    # Serialized before the timing, as the transport delivers them to the plant.
+    serialized = [[serialize_message(buffer.effort(k * plant.period_ns, 1.0))
+                   for buffer in buffers] for k in range(n_total)]
+
+    def node_step(k: int) -> None:
+        for joint, data in zip(plant.joint_names, serialized[k]):
+            plant._on_serialized_effort(joint, data)
 
     bare = BarePlant(Node("bare_plant", context=context), list(plant.joint_names), 1_000_000)
     answered: set[str] = set()
@@ -96,7 +102,7 @@ def plant_steps(context: Context) -> tuple[Callable[[int], None], Callable[[int]
     return node_step, bare_step
 
 
-def controller_steps(context: Context
+def controller_steps(context: Context, n_total: int
                      ) -> tuple[Callable[[int], None], Callable[[int], None]]:
     """(node step, bare step): the shoulder's controller answering the state at step k,
     with its reference horizon held and a reader of its effort matched."""
@@ -125,12 +131,13 @@ def controller_steps(context: Context
         executor.remove_node(each)  # no events queue up while the steps are timed
     state = conversions.JointStateBuffer(("shoulder",))
 
-    def answering(on_state: Callable[[JointState], None]) -> Callable[[int], None]:
-        return lambda k: on_state(state.fill(k * 1_000_000, (-1.57 + 1e-6 * k,), (0.01,),
-                                             (0.0,)))
+    def message(k: int) -> JointState:
+        return state.fill(k * 1_000_000, (-1.57 + 1e-6 * k,), (0.01,), (0.0,))
 
     bare = BareController(Node("bare_controller", context=context), "shoulder")
-    return answering(node._on_state), answering(bare.on_state)
+    serialized = [serialize_message(message(k)) for k in range(n_total)]
+    return (lambda k: node._on_serialized_state(serialized[k]),
+            lambda k: bare.on_state(message(k)))
 
 
 def main() -> None:
@@ -146,12 +153,12 @@ def main() -> None:
     context = Context()
     rclpy.init(context=context)
     try:
-        node_step, bare_step = plant_steps(context)
+        node_step, bare_step = plant_steps(context, args.steps * (args.repeats + 1))
         node_us = best_us_per_step(node_step, args.steps, args.repeats)
         bare_us = best_us_per_step(bare_step, args.steps, args.repeats)
         print(f"plant step, hot: plant_sim {node_us:.1f} us, bare transport {bare_us:.1f} "
               f"us; the node adds {node_us - bare_us:.1f} us per step", flush=True)
-        node_step, bare_step = controller_steps(context)
+        node_step, bare_step = controller_steps(context, args.steps * (args.repeats + 1))
         bare_us = best_us_per_step(bare_step, args.steps, args.repeats)
         node_us = best_us_per_step(node_step, args.steps, args.repeats)
         print(f"controller step, hot: joint_controller {node_us:.1f} us, bare transport "

@@ -68,7 +68,8 @@ from plant_sim.stepper import DIVERGENCE_SPEED_RAD_S, PlantStepper
 DUPLICATE_EFFORT = "duplicate_effort"
 PUBLISHER_CONFLICT = "effort_publisher_conflict"
 BAD_KEYS = (conversions.NON_FINITE, conversions.WRONG_JOINT, conversions.BAD_ARRAYS,
-            conversions.STALE_STAMP, DUPLICATE_EFFORT, PUBLISHER_CONFLICT)
+            conversions.STALE_STAMP, DUPLICATE_EFFORT, PUBLISHER_CONFLICT,
+            conversions.MALFORMED)
 # A controller missing past effort_timeout, and a joint-step without its controller's
 # effort: faults, the status turns ERROR.
 ERROR_KEYS = ("effort_timeouts", "safe_actions")
@@ -205,9 +206,11 @@ class PlantSimNode(Node):
         self._joint_pubs = [publisher(self, topics.joint_state(j)) for j in self.joint_names]
         self._applied_pub = publisher(self, topics.APPLIED_EFFORT, depth)
         self._disturbance_pub = publisher(self, topics.DISTURBANCE, depth)
+        # Taken serialized: the per-step effort is read without building its message.
         self._effort_subs = [
-            subscription(self, topics.effort(j), lambda msg, j=j: self._on_effort(j, msg),
-                         topics.CONTROL_INPUT)
+            subscription(self, topics.effort(j),
+                         lambda data, j=j: self._on_serialized_effort(j, data),
+                         topics.CONTROL_INPUT, raw=True)
             for j in self.joint_names]
         self._joint_index = {j: i for i, j in enumerate(self.joint_names)}
         self._joint_buffers = [conversions.JointStateBuffer((j,)) for j in self.joint_names]
@@ -327,6 +330,14 @@ class PlantSimNode(Node):
         return response
 
     # --- inputs ----------------------------------------------------------------------
+
+    def _on_serialized_effort(self, joint: str, data: bytes) -> None:
+        try:
+            msg = conversions.joint_state_from_serialized(data)
+        except BadInput as error:
+            self.diagnostics.bad_input(error.kind, f"{joint}/effort rejected: {error}")
+            return
+        self._on_effort(joint, msg)
 
     def _on_effort(self, joint: str, msg: JointState) -> None:
         try:

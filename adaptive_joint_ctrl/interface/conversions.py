@@ -10,6 +10,7 @@ Time on the wire is integer nanoseconds (``builtin_interfaces/Time``).
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Mapping, MutableSequence, Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -44,6 +45,7 @@ CONTROLLER_STATE_FIELDS = ("e", "edot", "r", "k_i", "k_p", "k_d", "k_f", "effort
 
 # Counter keys of the bad inputs, shared by the nodes and /diagnostics.
 WRONG_JOINT = "wrong_joint"
+MALFORMED = "malformed"
 BAD_ARRAYS = "bad_arrays"
 STALE_STAMP = "stale_stamp"
 FUTURE_STAMP = "future_stamp"
@@ -213,6 +215,91 @@ class JointSampleMsg(NamedTuple):
     stamp_ns: int
     position: float
     velocity: float
+
+
+class _Stamp(NamedTuple):
+    sec: int
+    nanosec: int
+
+
+class _Header(NamedTuple):
+    stamp: _Stamp
+
+
+class SerializedJointState(NamedTuple):
+    """A ``sensor_msgs/JointState`` read from its serialized form, with the fields the
+    parsers read (``header.stamp``, ``name``, ``position``, ``velocity``, ``effort``):
+    every parser of a ``JointState`` takes it as it is."""
+
+    header: _Header
+    name: tuple[str, ...]
+    position: tuple[float, ...]
+    velocity: tuple[float, ...]
+    effort: tuple[float, ...]
+
+
+_STAMP_AND_LENGTH = struct.Struct("<iII")
+_LENGTH = struct.Struct("<I")
+# The XCDR1 encapsulation header of a little-endian plain CDR sample, as Fast DDS writes it.
+_CDR_LE = b"\x00\x01"
+
+
+def _doubles(view: memoryview, offset: int) -> tuple[tuple[float, ...], int]:
+    offset += -offset & 3
+    (count,) = _LENGTH.unpack_from(view, offset)
+    offset += 4
+    if not count:
+        return (), offset
+    offset += -offset & 7
+    end = offset + 8 * count
+    if end > len(view):
+        raise struct.error("sequence beyond the sample")
+    return struct.unpack_from(f"<{count}d", view, offset), end
+
+
+def _read_joint_state_cdr(data: bytes) -> SerializedJointState:
+    """Little-endian CDR (alignment counted from after the 4-byte encapsulation)."""
+    view = memoryview(data)[4:]
+    sec, nanosec, frame_id = _STAMP_AND_LENGTH.unpack_from(view, 0)
+    offset = 12 + frame_id
+    offset += -offset & 3
+    (count,) = _LENGTH.unpack_from(view, offset)
+    offset += 4
+    if count > len(view):
+        raise struct.error("more names than bytes")
+    names = []
+    for _ in range(count):
+        offset += -offset & 3
+        (length,) = _LENGTH.unpack_from(view, offset)
+        start, offset = offset + 4, offset + 4 + length
+        if not length or offset > len(view):
+            raise struct.error("a name beyond the sample")
+        names.append(str(view[start:offset - 1], "utf-8"))
+    position, offset = _doubles(view, offset)
+    velocity, offset = _doubles(view, offset)
+    effort, offset = _doubles(view, offset)
+    return SerializedJointState(_Header(_Stamp(sec, nanosec)), tuple(names), position,
+                                velocity, effort)
+
+
+def joint_state_from_serialized(data: bytes) -> SerializedJointState | JointState:
+    """A serialized ``sensor_msgs/JointState``, as a raw subscription takes it, read
+    without building the Python message: the per-step inputs (a state, an effort) spend
+    most of their deserialization in the message classes' Python setters, ~10 us each.
+
+    Anything but plain little-endian CDR goes to rclpy's ``deserialize_message``; bytes
+    that neither reads raise ``BadInput`` (``malformed``).
+    """
+    try:
+        if data[:2] == _CDR_LE:
+            return _read_joint_state_cdr(data)
+    except (struct.error, UnicodeDecodeError, ValueError):
+        pass
+    try:
+        return deserialize_message(data, JointState)
+    except Exception as error:  # noqa: BLE001 - rclpy raises bare exceptions here
+        raise BadInput(MALFORMED, f"{len(data)} bytes that are no sensor_msgs/JointState "
+                                  f"({error})") from None
 
 
 def parse_single_joint_state(msg: JointState, joint: str) -> JointSampleMsg:

@@ -67,7 +67,7 @@ PERIOD_MISMATCH = "period_mismatch"
 REFUSED_STEPS = "refused_steps"
 BAD_KEYS = (conversions.NON_FINITE, conversions.WRONG_JOINT, conversions.BAD_ARRAYS,
             conversions.STALE_STAMP, MISSING_REFERENCE, PERIOD_MISMATCH,
-            conversions.FUTURE_STAMP)
+            conversions.FUTURE_STAMP, conversions.MALFORMED)
 # A sample the law refused (its value, or its step's result, beyond the bounds).
 ERROR_KEYS = (conversions.IMPLAUSIBLE, REFUSED_STEPS)
 OTHER_KEYS = ("steps", "saturated", "references", "trajectories", "resets",
@@ -213,8 +213,9 @@ class JointControllerNode(LifecycleNode):
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._state_pub = publisher(self, topics.CONTROLLER_STATE, self._record_depth)
-        state_sub = subscription(self, topics.joint_state(self.joint), self._on_state,
-                                 topics.CONTROL_INPUT)
+        # Taken serialized: the per-step state is read without building its message.
+        state_sub = subscription(self, topics.joint_state(self.joint),
+                                 self._on_serialized_state, topics.CONTROL_INPUT, raw=True)
         self._plant_clock = PlantClock(self, self._max_lead_ns)
         self._input_subs = [state_sub, self._plant_clock.subscription]
         if self.coupled_joint is not None:
@@ -300,6 +301,14 @@ class JointControllerNode(LifecycleNode):
         if len(self._coupled_positions) > COUPLED_HISTORY:
             del self._coupled_positions[min(self._coupled_positions)]
         self._retry_pending()
+
+    def _on_serialized_state(self, data: bytes) -> None:
+        try:
+            msg = conversions.joint_state_from_serialized(data)
+        except BadInput as error:
+            self.diagnostics.bad_input(error.kind, f"joint_state rejected: {error}")
+            return
+        self._on_state(msg)
 
     def _on_state(self, msg: JointState) -> None:
         try:

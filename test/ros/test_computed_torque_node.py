@@ -44,12 +44,12 @@ def test_lockstep_parity_with_the_offline_run(knowledge, controller_type, contex
     # sim3_drop: the payload drops at 1.5 s, which the exact model must follow.
     scenario = load_scenario("sim3_drop", {"timing.duration_s": 1.6})
     offline = simulate(scenario.with_overrides({"controller": {"type": controller_type}}))
-    nodes = _nodes(scenario, context, knowledge)
     collector = RunCollector(
         scenario.joint_names, scenario.timing.control_period_ns, context=context,
         controller_states={j: f"computed_torque_controller/{j}/controller_state"
                            for j in scenario.joint_names})
-    for node in (*nodes, collector):
+    nodes = _nodes(scenario, context, knowledge)
+    for node in (collector, *nodes):
         executor.add_node(node)
     executor.spin_until_future_complete(collector.done, timeout_sec=120.0)
     assert collector.done.done(), "the run did not finish in time"

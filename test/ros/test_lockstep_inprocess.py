@@ -18,10 +18,13 @@ CASES = [("sim1_p1", 3.0), ("sim4_all", 3.0), ("ch5_est_p3", 1.0)]
 
 
 def run_in_process(scenario, context, executor, changes=None, timeout_s=120.0):
-    nodes = scenario_nodes(scenario, context, changes, extra_readers=1)
+    # The collector first: its readers of the references exist before the generator's
+    # first chunks. Created after the nodes, it once matched the generator only once the
+    # run had gone past the chunks the generator keeps, and the first references were lost.
     collector = RunCollector(scenario.joint_names, scenario.timing.control_period_ns,
                              context=context)
-    for node in (*nodes.values(), collector):
+    nodes = scenario_nodes(scenario, context, changes, extra_readers=1)
+    for node in (collector, *nodes.values()):
         executor.add_node(node)
     executor.spin_until_future_complete(collector.done, timeout_sec=timeout_s)
     assert collector.done.done(), "the run did not finish in time"

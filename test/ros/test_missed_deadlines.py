@@ -50,11 +50,11 @@ def test_in_process_lockstep_with_misses_is_the_offline_run(context, executor, t
     scenario = load_scenario("sim4_all", {**MISSES, "timing.duration_s": 2.1})
     offline = simulate(scenario)
     assert offline.diverged_at_s is None
-    nodes = scenario_nodes(scenario, context, {PLANT_NODE: {"extra_subscribers": 1}},
-                           extra_readers=1)
     collector = RunCollector(scenario.joint_names, scenario.timing.control_period_ns,
                              context=context)
-    for node in (*nodes.values(), collector):
+    nodes = scenario_nodes(scenario, context, {PLANT_NODE: {"extra_subscribers": 1}},
+                           extra_readers=1)
+    for node in (collector, *nodes.values()):
         executor.add_node(node)
     executor.spin_until_future_complete(collector.done, timeout_sec=120.0)
     assert collector.done.done(), "the run did not finish in time"

@@ -163,13 +163,13 @@ def test_a_future_stamp_is_refused_and_the_lockstep_run_stays_the_offline_run(
     """The issue's case: a state stamped 3.5 s while the plant is at 1 s. It used to
     become the controller's time, and every real state after it was stale."""
     scenario = load_scenario("sim1_p1", {"timing.duration_s": 1.2})
-    nodes = scenario_nodes(scenario, context, {PLANT_NODE: {"extra_subscribers": 1}},
-                           extra_readers=1)
     collector = RunCollector(scenario.joint_names, scenario.timing.control_period_ns,
                              context=context)
+    nodes = scenario_nodes(scenario, context, {PLANT_NODE: {"extra_subscribers": 1}},
+                           extra_readers=1)
     rogue = Node("future_states", context=context)
     pub = publisher(rogue, topics.joint_state(JOINT))
-    for node in (*nodes.values(), collector, rogue):
+    for node in (collector, *nodes.values(), rogue):
         executor.add_node(node)
     plant, shoulder = nodes[PLANT_NODE], nodes[controller_node_name(JOINT)]
     assert spin_until(executor, lambda: plant.stepper.step_index >= 1000

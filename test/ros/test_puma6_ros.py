@@ -39,11 +39,11 @@ def short_puma6_all(duration_s: float):
 def test_lockstep_in_one_process_equals_the_offline_run(context, executor):
     scenario = short_puma6_all(0.3)
     offline = simulate(scenario)
-    nodes = scenario_nodes(scenario, context, {PLANT_NODE: {"extra_subscribers": 1}},
-                           extra_readers=1)
     collector = RunCollector(scenario.joint_names, scenario.timing.control_period_ns,
                              context=context)
-    for node in (*nodes.values(), collector):
+    nodes = scenario_nodes(scenario, context, {PLANT_NODE: {"extra_subscribers": 1}},
+                           extra_readers=1)
+    for node in (collector, *nodes.values()):
         executor.add_node(node)
     executor.spin_until_future_complete(collector.done, timeout_sec=120.0)
     assert collector.done.done(), "the run did not finish in time"
@@ -74,7 +74,7 @@ def test_computed_torque_node_inverts_the_six_joint_arm(context, executor):
         scenario.joint_names, scenario.timing.control_period_ns, context=context,
         controller_states={j: f"computed_torque_controller/{j}/controller_state"
                            for j in scenario.joint_names})
-    for node in (*nodes, collector):
+    for node in (collector, *nodes):
         executor.add_node(node)
     executor.spin_until_future_complete(collector.done, timeout_sec=120.0)
     assert collector.done.done(), "the run did not finish in time"

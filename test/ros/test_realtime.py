@@ -56,11 +56,11 @@ def test_realtime_applies_each_fresh_effort_over_its_own_step(context, executor)
     With no miss at all (likely at a 5 ms period) the run is the offline one."""
     scenario = load_scenario("sim1_p3", {"timing.duration_s": 0.5,
                                          "timing.control_period_s": 0.005})
-    nodes = scenario_nodes(scenario, context, {PLANT_NODE: {"timing_mode": "realtime"}},
-                           extra_readers=1)
     collector = RunCollector(scenario.joint_names, scenario.timing.control_period_ns,
                              context=context)
-    for node in (*nodes.values(), collector):
+    nodes = scenario_nodes(scenario, context, {PLANT_NODE: {"timing_mode": "realtime"}},
+                           extra_readers=1)
+    for node in (collector, *nodes.values()):
         executor.add_node(node)
     executor.spin_until_future_complete(collector.done, timeout_sec=60.0)
     assert collector.done.done(), "the run did not finish in time"
@@ -158,11 +158,11 @@ def test_realtime_injected_misses_hold_the_torque_and_are_counted_apart(context,
     scenario = load_scenario("sim1_p3", {"timing.duration_s": 0.5,
                                          "timing.control_period_s": 0.005,
                                          "timing.miss_rate": 0.3, "timing.miss_seed": 2})
-    nodes = scenario_nodes(scenario, context, {PLANT_NODE: {"timing_mode": "realtime"}},
-                           extra_readers=1)
     collector = RunCollector(scenario.joint_names, scenario.timing.control_period_ns,
                              context=context)
-    for node in (*nodes.values(), collector):
+    nodes = scenario_nodes(scenario, context, {PLANT_NODE: {"timing_mode": "realtime"}},
+                           extra_readers=1)
+    for node in (collector, *nodes.values()):
         executor.add_node(node)
     executor.spin_until_future_complete(collector.done, timeout_sec=60.0)
     assert collector.done.done(), "the run did not finish in time"

@@ -1,0 +1,89 @@
+"""The per-step inputs read from their serialized form (``conversions.joint_state_from_
+serialized``) against rclpy's own ``deserialize_message``, the independent answer: over
+random messages the same fields, and the same verdict of every parser."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from rclpy.serialization import deserialize_message, serialize_message
+
+from adaptive_joint_ctrl.interface import conversions
+from adaptive_joint_ctrl.interface.conversions import BadInput, JointState
+
+floats = st.floats(allow_nan=True, allow_infinity=True, width=64)
+arrays = st.lists(floats, max_size=4)
+names = st.lists(st.text(max_size=12), max_size=4)
+
+
+def joint_state(sec: int, nanosec: int, frame_id: str, name: list[str], position: list[float],
+                velocity: list[float], effort: list[float]) -> JointState:
+    msg = JointState()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+    msg.header.frame_id = frame_id
+    msg.name, msg.position, msg.velocity, msg.effort = name, position, velocity, effort
+    return msg
+
+
+def same_floats(a, b) -> bool:
+    return len(a) == len(b) and all(x == y or (math.isnan(x) and math.isnan(y))
+                                    for x, y in zip(a, b))
+
+
+def verdict(parse, msg, joint):
+    try:
+        return parse(msg, joint)
+    except BadInput as error:
+        return error.kind, str(error)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.integers(-2**31, 2**31 - 1), st.integers(0, 2**32 - 1), st.text(max_size=9),
+       names, arrays, arrays, arrays)
+def test_every_field_as_rclpy_reads_it(sec, nanosec, frame_id, name, position, velocity,
+                                       effort):
+    data = serialize_message(joint_state(sec, nanosec, frame_id, name, position, velocity,
+                                         effort))
+    ours, theirs = conversions.joint_state_from_serialized(data), deserialize_message(
+        data, JointState)
+    assert isinstance(ours, conversions.SerializedJointState)  # not the fallback
+    assert (ours.header.stamp.sec, ours.header.stamp.nanosec) == (
+        theirs.header.stamp.sec, theirs.header.stamp.nanosec)
+    assert list(ours.name) == list(theirs.name)
+    for field in ("position", "velocity", "effort"):
+        assert same_floats(getattr(ours, field), getattr(theirs, field)), field
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.sampled_from([["shoulder"], ["elbow"], [], ["shoulder", "elbow"]]),
+       st.lists(floats, max_size=2), st.lists(floats, max_size=2), st.lists(floats, max_size=2))
+def test_the_parsers_give_the_same_sample_or_the_same_refusal(name, position, velocity,
+                                                              effort):
+    data = serialize_message(joint_state(1, 5, "", name, position, velocity, effort))
+    ours, theirs = conversions.joint_state_from_serialized(data), deserialize_message(
+        data, JointState)
+    for parse in (conversions.parse_single_joint_state, conversions.parse_effort):
+        a, b = verdict(parse, ours, "shoulder"), verdict(parse, theirs, "shoulder")
+        assert a == b or (str(a) == str(b)), (parse.__name__, a, b)
+
+
+def test_the_buffers_messages_read_back():
+    state = conversions.JointStateBuffer(("shoulder",)).fill(3_000_001, (0.5,), (-0.25,),
+                                                             (7.0,))
+    sample = conversions.parse_single_joint_state(
+        conversions.joint_state_from_serialized(serialize_message(state)), "shoulder")
+    assert sample == (3_000_001, 0.5, -0.25)
+    effort = conversions.EffortBuffer("elbow").effort(4_000_000, -1.5)
+    assert conversions.parse_effort(conversions.joint_state_from_serialized(
+        serialize_message(effort)), "elbow") == (4_000_000, -1.5)
+
+
+@pytest.mark.parametrize("cut", [5, 12, 20, 40, 83])
+def test_a_truncated_sample_is_refused_as_malformed(cut):
+    data = serialize_message(joint_state(0, 1, "", ["shoulder"], [0.5], [0.1], [2.0]))
+    with pytest.raises(BadInput) as refused:
+        conversions.joint_state_from_serialized(data[:cut])
+    assert refused.value.kind == conversions.MALFORMED
