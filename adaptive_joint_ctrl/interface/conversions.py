@@ -257,29 +257,40 @@ def _doubles(view: memoryview, offset: int) -> tuple[tuple[float, ...], int]:
     return struct.unpack_from(f"<{count}d", view, offset), end
 
 
-def _read_joint_state_cdr(data: bytes) -> SerializedJointState:
-    """Little-endian CDR (alignment counted from after the 4-byte encapsulation)."""
-    view = memoryview(data)[4:]
-    sec, nanosec, frame_id = _STAMP_AND_LENGTH.unpack_from(view, 0)
-    offset = 12 + frame_id
+def _strings(view: memoryview, offset: int) -> tuple[tuple[str, ...], int]:
     offset += -offset & 3
     (count,) = _LENGTH.unpack_from(view, offset)
     offset += 4
     if count > len(view):
-        raise struct.error("more names than bytes")
-    names = []
+        raise struct.error("more strings than bytes")
+    strings = []
     for _ in range(count):
         offset += -offset & 3
         (length,) = _LENGTH.unpack_from(view, offset)
         start, offset = offset + 4, offset + 4 + length
         if not length or offset > len(view):
-            raise struct.error("a name beyond the sample")
-        names.append(str(view[start:offset - 1], "utf-8"))
+            raise struct.error("a string beyond the sample")
+        strings.append(str(view[start:offset - 1], "utf-8"))
+    return tuple(strings), offset
+
+
+def _header(view: memoryview) -> tuple[_Header, int]:
+    """A ``std_msgs/Header`` at the start of a sample; the offset after it."""
+    sec, nanosec, frame_id = _STAMP_AND_LENGTH.unpack_from(view, 0)
+    if 12 + frame_id > len(view):
+        raise struct.error("a frame_id beyond the sample")
+    return _Header(_Stamp(sec, nanosec)), 12 + frame_id
+
+
+def _read_joint_state_cdr(data: bytes) -> SerializedJointState:
+    """Little-endian CDR (alignment counted from after the 4-byte encapsulation)."""
+    view = memoryview(data)[4:]
+    header, offset = _header(view)
+    names, offset = _strings(view, offset)
     position, offset = _doubles(view, offset)
     velocity, offset = _doubles(view, offset)
     effort, offset = _doubles(view, offset)
-    return SerializedJointState(_Header(_Stamp(sec, nanosec)), tuple(names), position,
-                                velocity, effort)
+    return SerializedJointState(header, names, position, velocity, effort)
 
 
 def joint_state_from_serialized(data: bytes) -> SerializedJointState | JointState:
@@ -486,6 +497,68 @@ def _fields_of(point: JointTrajectoryPoint, index: int) -> tuple[int, int, int]:
         raise BadInput(BAD_ARRAYS, f"trajectory point {index} has an acceleration but no "
                                    "velocity")
     return counts
+
+
+class SerializedTrajectoryPoint(NamedTuple):
+    """A ``trajectory_msgs/JointTrajectoryPoint`` read from its serialized form."""
+
+    positions: tuple[float, ...]
+    velocities: tuple[float, ...]
+    accelerations: tuple[float, ...]
+    effort: tuple[float, ...]
+    time_from_start: _Stamp
+
+
+class SerializedTrajectory(NamedTuple):
+    """A ``trajectory_msgs/JointTrajectory`` read from its serialized form, with the
+    fields ``parse_trajectory`` reads."""
+
+    header: _Header
+    joint_names: tuple[str, ...]
+    points: tuple[SerializedTrajectoryPoint, ...]
+
+
+_DURATION = struct.Struct("<iI")
+
+
+def _read_trajectory_cdr(data: bytes) -> SerializedTrajectory:
+    view = memoryview(data)[4:]
+    header, offset = _header(view)
+    names, offset = _strings(view, offset)
+    offset += -offset & 3
+    (count,) = _LENGTH.unpack_from(view, offset)
+    offset += 4
+    if count > len(view):
+        raise struct.error("more points than bytes")
+    points = []
+    for _ in range(count):
+        positions, offset = _doubles(view, offset)
+        velocities, offset = _doubles(view, offset)
+        accelerations, offset = _doubles(view, offset)
+        effort, offset = _doubles(view, offset)
+        offset += -offset & 3
+        sec, nanosec = _DURATION.unpack_from(view, offset)
+        offset += 8
+        points.append(SerializedTrajectoryPoint(positions, velocities, accelerations, effort,
+                                                _Stamp(sec, nanosec)))
+    return SerializedTrajectory(header, names, tuple(points))
+
+
+def trajectory_from_serialized(data: bytes) -> SerializedTrajectory | JointTrajectory:
+    """A serialized ``trajectory_msgs/JointTrajectory`` (a reference chunk), read without
+    building the Python message: its 20 points cost ~180 us to deserialize. As
+    ``joint_state_from_serialized``: rclpy's reader for anything but little-endian CDR,
+    ``BadInput`` (``malformed``) for bytes neither reads."""
+    try:
+        if data[:2] == _CDR_LE:
+            return _read_trajectory_cdr(data)
+    except (struct.error, UnicodeDecodeError, ValueError):
+        pass
+    try:
+        return deserialize_message(data, JointTrajectory)
+    except Exception as error:  # noqa: BLE001 - rclpy raises bare exceptions here
+        raise BadInput(MALFORMED, f"{len(data)} bytes that are no "
+                                  f"trajectory_msgs/JointTrajectory ({error})") from None
 
 
 def parse_trajectory(msg: JointTrajectory, joint: str, now_ns: int = 0) -> Trajectory:

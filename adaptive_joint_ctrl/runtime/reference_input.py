@@ -69,8 +69,9 @@ class ReferenceInput:
         self._diagnostics = diagnostics
         self._now_ns = now_ns
         self._on_change = on_change
-        self._stream = subscription(node, topics.reference(joint),
-                                    lambda msg: self.take(msg, True))
+        # The stream is taken serialized: a chunk is read without building its message.
+        self._stream = subscription(node, topics.reference(joint), self._take_serialized,
+                                    raw=True)
         self._command = None if command_topic is None else subscription(
             node, topics.JOINT_TRAJECTORY, lambda msg: self.take(msg, False),
             name=command_topic)
@@ -82,6 +83,14 @@ class ReferenceInput:
     def stream_alive(self) -> bool:
         """Whether the reference stream has a publisher."""
         return self._stream.get_publisher_count() > 0
+
+    def _take_serialized(self, data: bytes) -> None:
+        try:
+            msg = conversions.trajectory_from_serialized(data)
+        except BadInput as error:
+            self._diagnostics.bad_input(error.kind, f"reference rejected: {error}")
+            return
+        self.take(msg, True)
 
     def take(self, msg: conversions.JointTrajectory, from_stream: bool) -> None:
         """A trajectory message from the stream (``from_stream``) or sent by hand."""

@@ -12,7 +12,12 @@ from hypothesis import strategies as st
 from rclpy.serialization import deserialize_message, serialize_message
 
 from adaptive_joint_ctrl.interface import conversions
-from adaptive_joint_ctrl.interface.conversions import BadInput, JointState
+from adaptive_joint_ctrl.interface.conversions import (
+    BadInput,
+    JointState,
+    JointTrajectory,
+    JointTrajectoryPoint,
+)
 
 floats = st.floats(allow_nan=True, allow_infinity=True, width=64)
 arrays = st.lists(floats, max_size=4)
@@ -86,4 +91,62 @@ def test_a_truncated_sample_is_refused_as_malformed(cut):
     data = serialize_message(joint_state(0, 1, "", ["shoulder"], [0.5], [0.1], [2.0]))
     with pytest.raises(BadInput) as refused:
         conversions.joint_state_from_serialized(data[:cut])
+    assert refused.value.kind == conversions.MALFORMED
+
+
+points = st.lists(st.tuples(arrays, arrays, arrays, arrays, st.integers(-2**31, 2**31 - 1),
+                            st.integers(0, 2**32 - 1)), max_size=4)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(-2**31, 2**31 - 1), st.integers(0, 2**32 - 1), st.text(max_size=9), names,
+       points)
+def test_every_trajectory_field_as_rclpy_reads_it(sec, nanosec, frame_id, joint_names,
+                                                  point_values):
+    msg = JointTrajectory()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+    msg.header.frame_id, msg.joint_names = frame_id, joint_names
+    for positions, velocities, accelerations, effort, p_sec, p_nanosec in point_values:
+        point = JointTrajectoryPoint(positions=positions, velocities=velocities,
+                                     accelerations=accelerations, effort=effort)
+        point.time_from_start.sec, point.time_from_start.nanosec = p_sec, p_nanosec
+        msg.points.append(point)
+    data = serialize_message(msg)
+    ours, theirs = conversions.trajectory_from_serialized(data), deserialize_message(
+        data, JointTrajectory)
+    assert isinstance(ours, conversions.SerializedTrajectory)  # not the fallback
+    assert (ours.header.stamp.sec, ours.header.stamp.nanosec) == (
+        theirs.header.stamp.sec, theirs.header.stamp.nanosec)
+    assert list(ours.joint_names) == list(theirs.joint_names)
+    assert len(ours.points) == len(theirs.points)
+    for a, b in zip(ours.points, theirs.points):
+        for field in ("positions", "velocities", "accelerations", "effort"):
+            assert same_floats(getattr(a, field), getattr(b, field)), field
+        assert (a.time_from_start.sec, a.time_from_start.nanosec) == (
+            b.time_from_start.sec, b.time_from_start.nanosec)
+
+
+def test_a_reference_chunk_parses_to_the_same_trajectory():
+    from adaptive_joint_ctrl.core.reference import CycloidReference
+
+    source = CycloidReference(-1.5707963267948966, 0.0, 1.0)
+    times = [k * 1_000_000 for k in range(20)]
+    chunk = conversions.ReferenceChunkBuffer("shoulder", 20).fill(
+        0, times, [source.sample(t / 1e9) for t in times])
+    data = serialize_message(chunk)
+    ours = conversions.parse_trajectory(conversions.trajectory_from_serialized(data),
+                                        "shoulder", 5)
+    theirs = conversions.parse_trajectory(deserialize_message(data, JointTrajectory),
+                                          "shoulder", 5)
+    assert ours.points == theirs.points
+
+
+def test_a_truncated_chunk_is_refused_as_malformed():
+    from adaptive_joint_ctrl.core.reference import ReferenceSample
+
+    chunk = conversions.reference_msg("shoulder", 0, [0, 1_000_000],
+                                      [ReferenceSample(0.0, 0.0, 0.0)] * 2)
+    data = serialize_message(chunk)
+    with pytest.raises(BadInput) as refused:
+        conversions.trajectory_from_serialized(data[:len(data) // 2])
     assert refused.value.kind == conversions.MALFORMED
