@@ -153,7 +153,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(str(refused_input).strip("'\""))
     started = time.monotonic()
     try:
-        result = bringup.run()
+        result = bringup.run(judge=lambda result: judge_run(run_facts(bringup, result, args)))
     except Interrupted as interrupted:
         print(f"{PROG}: stopped by {signal_name(interrupted.signum)}; every process "
               "stopped", file=sys.stderr)
@@ -175,7 +175,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(metrics_table([metrics_dict(result)]), end="")
     print(f"{len(result.t)} steps in {wall:.1f} s wall ({args.timing_mode}); "
           f"outputs: {', '.join(str(p) for p in paths.values())}")
-    verdict = judge_run(run_facts(bringup, result, args))
+    verdict = bringup.verdict
     print(verdict.summary())
     return verdict.status
 

@@ -6,11 +6,12 @@ statuses of its arm's nodes.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from rclpy.task import Future
@@ -22,9 +23,13 @@ from adaptive_joint_ctrl.core.scenario import Scenario
 from adaptive_joint_ctrl.core.simulation import SimulationResult
 from adaptive_joint_ctrl.interface import conversions, topics
 from adaptive_joint_ctrl.interface.conversions import BadInput, JointState
-from adaptive_joint_ctrl.runtime.endpoints import subscription
+from adaptive_joint_ctrl.runtime.endpoints import publisher, subscription
 
 GAIN_FIELDS = ("r", "k_i", "k_p", "k_d", "k_f")
+
+
+# How long the run's status may wait for its readers' acknowledgement, s.
+RUN_STATUS_ACK_S = 2.0
 
 
 @dataclass
@@ -168,6 +173,7 @@ class RunCollector(Node):
                            lambda m: self._on_efforts(m, self.record.disturbance), depth),
             subscription(self, topics.DIAGNOSTICS, self._on_diagnostics),
         ]
+        self._status_pub = publisher(self, topics.DIAGNOSTICS)
         for joint in joint_names:
             self.subs += [
                 self._per_step(topics.effort(joint), lambda m, j=joint: self._on_effort(j, m),
@@ -263,6 +269,18 @@ class RunCollector(Node):
             return None
         node = status_name[len(prefix):]
         return None if "/" in node else node
+
+    def publish_run_status(self, ok: bool, message: str, values: Mapping[str, str]) -> None:
+        """The run's verdict on ``/diagnostics`` under the collector's full name (OK, or
+        ERROR for a run that went wrong), once, acknowledged by the readers within
+        ``RUN_STATUS_ACK_S``: a diagnostic aggregator sees the run's end as well as each
+        node's."""
+        level = conversions.DIAG_OK if ok else conversions.DIAG_ERROR
+        self._status_pub.publish(conversions.diagnostic_array_msg(
+            self.get_clock().now().nanoseconds, topics.node_full_name(topics.COLLECTOR_NODE,
+                                                                      self.ns),
+            level, message, values))
+        self._status_pub.wait_for_all_acked(Duration(seconds=RUN_STATUS_ACK_S))
 
     def _on_diagnostics(self, msg: conversions.DiagnosticArray) -> None:
         for name, (_level, _message, values) in conversions.parse_diagnostics(msg).items():

@@ -48,6 +48,7 @@ from adaptive_joint_ctrl.interface.params_files import write_params_file
 from adaptive_joint_ctrl.interface.system import CONTAINER_EXECUTABLE, NodeLaunch
 from adaptive_joint_ctrl.interface.topics import COLLECTOR_NODE, RECORDER_NODE
 from adaptive_joint_ctrl.nodes.bag_record import MATCHED_LINE
+from adaptive_joint_ctrl.output.exit_status import ExitStatus, Verdict
 from adaptive_joint_ctrl.runtime import scheduling
 from adaptive_joint_ctrl.runtime.node_process import release_context
 
@@ -89,6 +90,9 @@ class Interrupted(Exception):
         super().__init__(f"stopped by signal {signum}")
         self.signum = signum
 
+
+# The failures of a run, each with its exit status (Interrupted: 128 + the signal).
+RUN_FAILURES = (NodeLost, CrossTalk, RecordIncomplete, Interrupted)
 
 # --- processes ---------------------------------------------------------------------
 
@@ -248,6 +252,7 @@ class BringUp:
         self._own_nodes: set[str] = set()
         self._cross_talk_at = 0.0
         self._collector_born = 0.0
+        self.verdict: Verdict | None = None
 
     def scheduling_note(self) -> str:
         """What a realtime run under SCHED_FIFO with a bag risks; empty otherwise."""
@@ -257,7 +262,15 @@ class BringUp:
                 "recorder and the collector do not, and lose samples when it leaves them "
                 "too little CPU (docs/ros_interface.md; --no-bag helps)")
 
-    def run(self) -> SimulationResult:
+    def run(self, judge: Callable[[SimulationResult], Verdict] | None = None
+            ) -> SimulationResult:
+        """Run the scenario's nodes and return the run's record as a result.
+
+        ``judge`` gives the verdict on the result (``self.verdict``), published with a
+        failure's message as the run's status on ``/diagnostics``
+        (``RunCollector.publish_run_status``) before the collector goes; a run that
+        failed (``RUN_FAILURES``) is published as ERROR and the exception re-raised.
+        """
         self.out_dir.mkdir(parents=True, exist_ok=True)
         note = self.scheduling_note()
         if note:
@@ -279,13 +292,36 @@ class BringUp:
             executor = rclpy.experimental.EventsExecutor(context=context)
             executor.add_node(collector)
             try:
-                self._run_processes(executor, collector, params_file)
-            finally:
-                self.exit_codes = stop_children(self.children)
+                try:
+                    self._run_processes(executor, collector, params_file)
+                finally:
+                    self.exit_codes = stop_children(self.children)
+            except RUN_FAILURES as error:
+                self._publish_status(collector, False, f"run: FAILED: {error}")
+                raise
             self.record = collector.record
-            return result_from_record(collector.record, self.scenario)
+            result = result_from_record(collector.record, self.scenario)
+            if judge is not None:
+                self.verdict = judge(result)
+                self._publish_status(collector, self.verdict.status == ExitStatus.OK,
+                                     self.verdict.summary(),
+                                     {"exit_status": str(int(self.verdict.status))})
+            return result
         finally:
             release_context(context, executor, nodes)
+
+    def _publish_status(self, collector: RunCollector, ok: bool, message: str,
+                        values: Mapping[str, str] | None = None) -> None:
+        # A run that failed at once: a diagnostics reader already on the domain has matched
+        # the collector's writer only after a discovery window.
+        early = DISCOVERY_WINDOW_S - (time.monotonic() - self._collector_born)
+        if early > 0:
+            time.sleep(early)
+        try:
+            collector.publish_run_status(ok, message, {"scenario": self.scenario.name,
+                                                       **(values or {})})
+        except Exception as error:  # noqa: BLE001 - the verdict stands without it
+            self.log(f"note: the run's status was not published on /diagnostics ({error})")
 
     def _run_processes(self, executor, collector: RunCollector, params_file: Path) -> None:
         bag_exe = executable("bag_record") if self.record_bag else None
