@@ -489,15 +489,18 @@ class PlantSimNode(Node):
                          f"{self.stepper.step_index}", topics.PLANT_CONTROLLER_LOST)
 
     def _resend_states(self, now: float) -> None:
-        """Republish the awaited step's joint states. Discovery matches each side of a
-        topic on its own, so a controller can miss the first sample although the plant
-        saw its reader; a controller that did answer repeats its answer."""
+        """Republish the awaited step's joint states and clock. Discovery matches each side
+        of a topic on its own, so a controller can miss the first sample although the
+        plant saw its reader; a controller that did answer repeats its answer."""
         missing = [j for j in self.joint_names if j not in self._efforts]
         if not missing:
             return
         # All joints: a coupled controller also needs the other joints' samples.
         for buffer, pub in zip(self._joint_buffers, self._joint_pubs):
             pub.publish(buffer.message)
+        # And the clock (best effort): a reference generator that has not had it yet streams
+        # nothing past its horizon, and a paused plant would publish no other.
+        self._clock_pub.publish(self._clock_buffer.clock(self._awaiting_ns))
         self._sent_at = now
         self._resent_ns = self._awaiting_ns
         self.diagnostics.count("state_resends")

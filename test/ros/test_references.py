@@ -125,11 +125,11 @@ def test_the_plant_runs_on_twice_as_long_as_the_reference(context, executor):
     """The reference ends at 1 s and holds its last point; the plant runs 2 s. The run is
     the offline one of 2 s, with no wait, timeout or safe action on the way."""
     scenario = load_scenario("sim1_p1", {"timing.duration_s": 2.0})
-    nodes = scenario_nodes(scenario, context, {REFERENCE_NODE: {"duration": 1.0}},
-                           extra_readers=1)
     collector = RunCollector(scenario.joint_names, scenario.timing.control_period_ns,
                              context=context)
-    for node in (*nodes.values(), collector):
+    nodes = scenario_nodes(scenario, context, {REFERENCE_NODE: {"duration": 1.0}},
+                           extra_readers=1)
+    for node in (collector, *nodes.values()):
         executor.add_node(node)
     executor.spin_until_future_complete(collector.done, timeout_sec=120.0)
     assert collector.done.done()
@@ -144,6 +144,34 @@ def test_the_plant_runs_on_twice_as_long_as_the_reference(context, executor):
         assert counters["reference_waits"] == 0 and not counters.any_bad()
         # Chunks ahead of the clock and the points just behind it, never the whole run.
         assert len(nodes[f"{joint}_controller"].reference.trajectory) <= PRUNE_AT + 1100
+
+
+def test_a_generator_without_the_clock_gets_it_from_the_paused_plant(context, executor):
+    """The generator streams one horizon (1 s) past the clock it knows. Once it missed the
+    plant's clock until the run reached its horizon (its reader matched late), and the
+    plant, paused at 1.02 s for the controllers that waited for their next window, sent
+    no clock again: the run stalled until controller_loss_timeout. The plant's resends
+    now carry the clock, and the run goes on to the offline result."""
+    scenario = load_scenario("sim1_p1", {"timing.duration_s": 1.5})
+    collector = RunCollector(scenario.joint_names, scenario.timing.control_period_ns,
+                             context=context)
+    nodes = scenario_nodes(scenario, context, extra_readers=1)
+    generator, plant = nodes[REFERENCE_NODE], nodes[PLANT_NODE]
+    # The generator's reader of the clock goes until the plant has paused.
+    time_source = generator._time_source
+    generator.destroy_subscription(time_source._clock_sub)
+    time_source._clock_sub = None
+    for node in (collector, *nodes.values()):
+        executor.add_node(node)
+    assert spin_until(executor, lambda: plant.diagnostics.counters["effort_timeouts"] > 0,
+                      60.0), "the plant did not pause at the end of the horizon"
+    assert plant.stepper.step_index == 1020  # the first step past the horizon's last chunk
+    time_source._subscribe_to_clock_topic()
+    executor.spin_until_future_complete(collector.done, timeout_sec=60.0)
+    assert collector.done.done(), "the run stalled"
+    online, offline = result_from_record(collector.record, scenario), simulate(scenario)
+    assert_allclose(online.theta, offline.theta, rtol=0, atol=0)
+    assert_allclose(online.effort, offline.effort, rtol=0, atol=0)
 
 
 @pytest.mark.parametrize("duration", [3.0, 1e5])
