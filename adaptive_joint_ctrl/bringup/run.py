@@ -66,6 +66,10 @@ CROSS_TALK_CHECK_S = 0.5
 # three announcement periods of the run's profile, so that a system already there (which
 # answers a new participant at once, or within its own period) is in the graph by then.
 DISCOVERY_WINDOW_S = 3 * ANNOUNCEMENT_PERIOD_NS / 1e9
+# How long the collector's participant must have been on the domain before it publishes
+# the run's status: a reader with Fast DDS's default profile (a diagnostic aggregator)
+# announces itself every 3 s.
+STATUS_DISCOVERY_S = 3.5
 
 
 
@@ -313,8 +317,8 @@ class BringUp:
     def _publish_status(self, collector: RunCollector, ok: bool, message: str,
                         values: Mapping[str, str] | None = None) -> None:
         # A run that failed at once: a diagnostics reader already on the domain has matched
-        # the collector's writer only after a discovery window.
-        early = DISCOVERY_WINDOW_S - (time.monotonic() - self._collector_born)
+        # the collector's writer only once it announced itself.
+        early = STATUS_DISCOVERY_S - (time.monotonic() - self._collector_born)
         if early > 0:
             time.sleep(early)
         try:

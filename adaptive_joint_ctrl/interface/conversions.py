@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import math
 import struct
-from collections.abc import Mapping, MutableSequence, Sequence
+from collections.abc import Callable, Mapping, MutableSequence, Sequence
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 from builtin_interfaces.msg import Duration as DurationMsg
 from builtin_interfaces.msg import Time as TimeMsg
@@ -301,15 +301,22 @@ def joint_state_from_serialized(data: bytes) -> SerializedJointState | JointStat
     Anything but plain little-endian CDR goes to rclpy's ``deserialize_message``; bytes
     that neither reads raise ``BadInput`` (``malformed``).
     """
+    return _from_serialized(data, _read_joint_state_cdr, JointState, "sensor_msgs/JointState")
+
+
+def _from_serialized(data: bytes, read_cdr: Callable[[bytes], Any], msg_type: type,
+                     type_name: str) -> Any:
+    """``read_cdr(data)`` for little-endian CDR, else rclpy's ``deserialize_message``;
+    ``BadInput`` (``malformed``) for bytes neither reads."""
     try:
         if data[:2] == _CDR_LE:
-            return _read_joint_state_cdr(data)
+            return read_cdr(data)
     except (struct.error, UnicodeDecodeError, ValueError):
         pass
     try:
-        return deserialize_message(data, JointState)
+        return deserialize_message(data, msg_type)
     except Exception as error:  # noqa: BLE001 - rclpy raises bare exceptions here
-        raise BadInput(MALFORMED, f"{len(data)} bytes that are no sensor_msgs/JointState "
+        raise BadInput(MALFORMED, f"{len(data)} bytes that are no {type_name} "
                                   f"({error})") from None
 
 
@@ -549,16 +556,8 @@ def trajectory_from_serialized(data: bytes) -> SerializedTrajectory | JointTraje
     building the Python message: its 20 points cost ~180 us to deserialize. As
     ``joint_state_from_serialized``: rclpy's reader for anything but little-endian CDR,
     ``BadInput`` (``malformed``) for bytes neither reads."""
-    try:
-        if data[:2] == _CDR_LE:
-            return _read_trajectory_cdr(data)
-    except (struct.error, UnicodeDecodeError, ValueError):
-        pass
-    try:
-        return deserialize_message(data, JointTrajectory)
-    except Exception as error:  # noqa: BLE001 - rclpy raises bare exceptions here
-        raise BadInput(MALFORMED, f"{len(data)} bytes that are no "
-                                  f"trajectory_msgs/JointTrajectory ({error})") from None
+    return _from_serialized(data, _read_trajectory_cdr, JointTrajectory,
+                            "trajectory_msgs/JointTrajectory")
 
 
 def parse_trajectory(msg: JointTrajectory, joint: str, now_ns: int = 0) -> Trajectory:

@@ -108,14 +108,20 @@ spin_node(HangsInDestroy)
 """
 
 
-def test_a_hung_tear_down_is_abandoned_with_the_stacks(domain_id):
-    proc = subprocess.Popen([sys.executable, "-c", HANGING_NODE], stdout=subprocess.PIPE,
+def interrupted_while_spinning(script: str, timeout_s: float) -> tuple[int, str]:
+    """Run ``script``, SIGINT it once it spins: its exit status and output."""
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
     with reaped(proc):
         assert "spinning" in proc.stdout.readline()
         proc.send_signal(signal.SIGINT)
-        output, _ = proc.communicate(timeout=TEAR_DOWN_LIMIT_S + 20)
-    assert proc.returncode == 0, output
+        output, _ = proc.communicate(timeout=timeout_s)
+    return proc.returncode, output
+
+
+def test_a_hung_tear_down_is_abandoned_with_the_stacks(domain_id):
+    status, output = interrupted_while_spinning(HANGING_NODE, TEAR_DOWN_LIMIT_S + 20)
+    assert status == 0, output
     assert TEAR_DOWN_ABANDONED in output
     assert "in destroy_node" in output  # the hung thread's stack
 
@@ -125,13 +131,8 @@ def test_a_tear_down_hung_holding_the_gil_ends_with_status_1(domain_id):
     (``PyDLL`` keeps it across ``sleep``): faulthandler's backstop ends the process."""
     holds_the_gil = HANGING_NODE.replace("threading.Event().wait()",
                                          "__import__('ctypes').PyDLL(None).sleep(600)")
-    proc = subprocess.Popen([sys.executable, "-c", holds_the_gil], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True)
-    with reaped(proc):
-        assert "spinning" in proc.stdout.readline()
-        proc.send_signal(signal.SIGINT)
-        output, _ = proc.communicate(timeout=TEAR_DOWN_BACKSTOP_S + 20)
-    assert proc.returncode == 1, output
+    status, output = interrupted_while_spinning(holds_the_gil, TEAR_DOWN_BACKSTOP_S + 20)
+    assert status == 1, output
     assert TEAR_DOWN_ABANDONED not in output  # its thread never got the GIL
     assert "Timeout" in output and "in destroy_node" in output, output
 

@@ -38,6 +38,10 @@ def same_floats(a, b) -> bool:
                                     for x, y in zip(a, b))
 
 
+def assert_same_stamp(ours, theirs) -> None:
+    assert (ours.sec, ours.nanosec) == (theirs.sec, theirs.nanosec)
+
+
 def verdict(parse, msg, joint):
     try:
         return parse(msg, joint)
@@ -55,8 +59,7 @@ def test_every_field_as_rclpy_reads_it(sec, nanosec, frame_id, name, position, v
     ours, theirs = conversions.joint_state_from_serialized(data), deserialize_message(
         data, JointState)
     assert isinstance(ours, conversions.SerializedJointState)  # not the fallback
-    assert (ours.header.stamp.sec, ours.header.stamp.nanosec) == (
-        theirs.header.stamp.sec, theirs.header.stamp.nanosec)
+    assert_same_stamp(ours.header.stamp, theirs.header.stamp)
     assert list(ours.name) == list(theirs.name)
     for field in ("position", "velocity", "effort"):
         assert same_floats(getattr(ours, field), getattr(theirs, field)), field
@@ -115,15 +118,13 @@ def test_every_trajectory_field_as_rclpy_reads_it(sec, nanosec, frame_id, joint_
     ours, theirs = conversions.trajectory_from_serialized(data), deserialize_message(
         data, JointTrajectory)
     assert isinstance(ours, conversions.SerializedTrajectory)  # not the fallback
-    assert (ours.header.stamp.sec, ours.header.stamp.nanosec) == (
-        theirs.header.stamp.sec, theirs.header.stamp.nanosec)
+    assert_same_stamp(ours.header.stamp, theirs.header.stamp)
     assert list(ours.joint_names) == list(theirs.joint_names)
     assert len(ours.points) == len(theirs.points)
     for a, b in zip(ours.points, theirs.points):
         for field in ("positions", "velocities", "accelerations", "effort"):
             assert same_floats(getattr(a, field), getattr(b, field)), field
-        assert (a.time_from_start.sec, a.time_from_start.nanosec) == (
-            b.time_from_start.sec, b.time_from_start.nanosec)
+        assert_same_stamp(a.time_from_start, b.time_from_start)
 
 
 def test_a_reference_chunk_parses_to_the_same_trajectory():
