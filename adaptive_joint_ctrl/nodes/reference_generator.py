@@ -89,7 +89,12 @@ class ReferenceGeneratorNode(Node):
         self._chunks = {j: conversions.ReferenceChunkBuffer(j, self._chunk_steps)
                         for j in self.joints}
         self._sources = self._build_sources(values)
-        self._next_k = 0
+        # Each joint's chunks start a fraction of a chunk after the one before: their
+        # publications, and the controllers' reads, fall on different steps, and no
+        # realtime tick takes every joint's chunk at once.
+        self._offsets = {joint: i * self._chunk_steps // len(self.joints)
+                         for i, joint in enumerate(self.joints)}
+        self._next_k = dict.fromkeys(self.joints, 0)
         self._clock_ns = self._now_ns()
         self._top_up()
         self.get_logger().info(
@@ -113,23 +118,29 @@ class ReferenceGeneratorNode(Node):
     def _restart(self, now_ns: int, why: str) -> None:
         """The stream again from the clock's step: a controller's next chunk replaces what
         it holds from there on."""
-        self._next_k = now_ns // self._period_ns
+        self._next_k = dict.fromkeys(self.joints, now_ns // self._period_ns)
         self.diagnostics.count("restarts")
         self.get_logger().info(f"{why}: the horizon again from {now_ns / 1e9:.6f} s")
 
     def _top_up(self) -> None:
         """Publish chunks until the stream reaches ``horizon`` past the clock."""
         last_k = self._clock_ns // self._period_ns + self._horizon_steps
-        while self._next_k <= last_k:
-            first, self._next_k = self._next_k, self._next_k + self._chunk_steps
-            self._publish_chunk(first, self._next_k - 1)
+        for joint in self.joints:
+            first = self._next_k[joint]
+            while first <= last_k:
+                # The chunk ends where the joint's grid (its offset plus whole chunks) next
+                # comes, so that a restart anywhere keeps the joints apart.
+                end = first + self._chunk_steps - (first - self._offsets[joint]) % \
+                    self._chunk_steps
+                self._publish_chunk(joint, first, end - 1)
+                first = end
+            self._next_k[joint] = first
 
-    def _publish_chunk(self, first_k: int, last_k: int) -> None:
+    def _publish_chunk(self, joint: str, first_k: int, last_k: int) -> None:
         steps = range(first_k, last_k + 1)
         times = [k * self._period_ns for k in steps]
-        for joint in self.joints:
-            samples = [self._sample(joint, k) for k in steps]
-            self._pubs[joint].publish(self._chunks[joint].fill(times[0], times, samples))
+        samples = [self._sample(joint, k) for k in steps]
+        self._pubs[joint].publish(self._chunks[joint].fill(times[0], times, samples))
         self.diagnostics.count("publications")
 
     def _sample(self, joint: str, k: int) -> ReferenceSample:

@@ -483,7 +483,8 @@ def test_the_reference_restarts_only_when_its_parameters_change(context):
     node = ReferenceGeneratorNode(context=context, parameter_overrides=overrides(
         {"use_sim_time": True}))
     published = node.diagnostics.counters["publications"]
-    assert published == 1000 // 20 + 1  # chunks of 20 points up to 1 s ahead of t = 0
+    # Chunks of 20 points up to 1 s ahead of t = 0, for each joint.
+    assert published == (1000 // 20 + 1) * len(node.joints)
     node.declare_parameter("realtime_priority", 0)
     node.set_parameters([Parameter("realtime_priority", value=0)])
     assert node.diagnostics.counters["restarts"] == 0

@@ -165,7 +165,9 @@ def test_a_generator_without_the_clock_gets_it_from_the_paused_plant(context, ex
         executor.add_node(node)
     assert spin_until(executor, lambda: plant.diagnostics.counters["effort_timeouts"] > 0,
                       60.0), "the plant did not pause at the end of the horizon"
-    assert plant.stepper.step_index == 1020  # the first step past the horizon's last chunk
+    # The first step past a joint's last chunk of the first horizon (the elbow's chunks
+    # start half a chunk later than the shoulder's).
+    assert plant.stepper.step_index == 1010
     time_source._subscribe_to_clock_topic()
     executor.spin_until_future_complete(collector.done, timeout_sec=60.0)
     assert collector.done.done(), "the run stalled"
@@ -178,8 +180,10 @@ def test_a_generator_without_the_clock_gets_it_from_the_paused_plant(context, ex
 def test_the_stream_is_bounded_however_long_the_run(context, duration):
     generator = ReferenceGeneratorNode(context=context, parameter_overrides=[
         Parameter("use_sim_time", value=True), Parameter("duration", value=duration)])
-    # Up to the horizon (1 s) in chunks of 20 points, whatever the duration.
-    assert generator.diagnostics.counters["publications"] == 51
+    # Up to the horizon (1 s) in chunks of 20 points, whatever the duration: 51 chunks a
+    # joint, the elbow's starting half a chunk after the shoulder's (its first 10 points).
+    assert generator.diagnostics.counters["publications"] == 51 * len(generator.joints)
+    assert generator._next_k == {"shoulder": 1020, "elbow": 1010}
     depths = {pub.qos_profile.depth for pub in generator._pubs.values()}
     assert depths == {chunks_kept(generator._values)} == {52}
     generator.destroy_node()
