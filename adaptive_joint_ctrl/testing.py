@@ -124,6 +124,70 @@ def scenario_nodes(scenario: Scenario, context: Context,
     return nodes
 
 
+def run_in_one_executor(scenario: Scenario, context: Context, executor: Any,
+                        changes: dict[str, dict[str, Any]] | None = None,
+                        timeout_s: float = 120.0) -> tuple[dict[str, Any], Any, Any]:
+    """Every node of ``scenario`` (``scenario_nodes`` with ``changes`` and one extra
+    reader) and a ``RunCollector`` on ``executor``, spun until the record is complete.
+
+    The collector comes first, so that its readers of the references exist before the
+    generator's first chunks: created after the nodes, it once matched the stream only
+    when the run had passed the chunks the generator keeps.
+
+    Returns ``(nodes, collector, result)``.
+    """
+    from adaptive_joint_ctrl.bringup.collector import RunCollector, result_from_record
+
+    collector = RunCollector(scenario.joint_names, scenario.timing.control_period_ns,
+                             context=context)
+    nodes = scenario_nodes(scenario, context, changes, extra_readers=1)
+    for node in (collector, *nodes.values()):
+        executor.add_node(node)
+    executor.spin_until_future_complete(collector.done, timeout_sec=timeout_s)
+    assert collector.done.done(), "the run did not finish in time"
+    return nodes, collector, result_from_record(collector.record, scenario)
+
+
+def replay_controller_from_bag(bag: Any, scenario: Scenario, joint: str, context: Context,
+                               executor: Any) -> list[Any]:
+    """The regression replay of one controller (docs/bags.md): a fresh ``joint``
+    controller with ``scenario``'s parameters, fed the bag's state and reference by a
+    ``BagPlayer`` that waits for each answer. Returns its efforts, one per step, once the
+    player is done with no reply missed."""
+    from rclpy.node import Node
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+
+    from adaptive_joint_ctrl.nodes.bag_replay import BagPlayer, load_recording
+    from adaptive_joint_ctrl.nodes.joint_controller import JointControllerNode
+
+    name = controller_node_name(joint)
+    controller = JointControllerNode(name, context=context, parameter_overrides=overrides(
+        node_values(scenario)[name]))
+    recording = load_recording(bag, [f"/{joint}/joint_state", f"/{joint}/reference"])
+    player = BagPlayer(recording, fast=True,
+                       replies={f"/{joint}/joint_state": f"/{joint}/effort"},
+                       reply_timeout_s=10.0, context=context)
+    listener = Node("effort_listener", context=context)
+    efforts: list[JointState] = []
+    listener.create_subscription(
+        JointState, f"/{joint}/effort", efforts.append,
+        QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE))
+    nodes = (controller, player, listener)
+    for node in nodes:
+        executor.add_node(node)
+    try:
+        executor.spin_until_future_complete(player.done, timeout_sec=120.0)
+        assert player.done.done() and player.missed_replies == 0
+        n_steps = scenario.timing.n_steps
+        assert spin_until(executor, lambda: len(efforts) >= n_steps, 10.0), len(efforts)
+    finally:
+        for node in nodes:
+            executor.remove_node(node)
+            node.destroy_node()
+    return efforts
+
+
 @pytest.fixture
 def domain_id(monkeypatch: pytest.MonkeyPatch) -> int:
     """A fresh domain id, exported with localhost-only discovery for this test."""

@@ -51,6 +51,7 @@ from adaptive_joint_ctrl.testing import (
     new_context,
     next_domain_id,
     reaped,
+    replay_controller_from_bag,
     scenario_nodes,
     spin_until,
 )
@@ -150,39 +151,14 @@ def test_lockstep_bag_reads_back_as_the_offline_run(lockstep_bag: Path) -> None:
 def test_controller_regression_replay_reproduces_recorded_efforts(
         lockstep_bag: Path, context: Context, executor: Any) -> None:
     """Recorded state and reference into a fresh controller: the same efforts to 1e-12."""
-    from adaptive_joint_ctrl.interface.params_files import node_values
-    from adaptive_joint_ctrl.interface.topics import controller_node_name
-    from adaptive_joint_ctrl.nodes.joint_controller import JointControllerNode
-
     scenario = load_scenario(SCENARIO, {"timing.duration_s": DURATION_S})
     joint = "shoulder"
-    name = controller_node_name(joint)
-    params = node_values(scenario)[name]
-    controller = JointControllerNode(name, context=context, parameter_overrides=[
-        Parameter(k, value=v) for k, v in params.items()])
-    recording = load_recording(lockstep_bag, [f"/{joint}/joint_state", f"/{joint}/reference"])
-    player = BagPlayer(recording, fast=True,
-                       replies={f"/{joint}/joint_state": f"/{joint}/effort"},
-                       reply_timeout_s=10.0, context=context)
-    listener = Node("effort_listener", context=context)
-    efforts: list[JointState] = []
-    listener.create_subscription(
-        JointState, f"/{joint}/effort", efforts.append,
-        QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE))
-    for node in (controller, player, listener):
-        executor.add_node(node)
-    executor.spin_until_future_complete(player.done, timeout_sec=120.0)
-    assert player.done.done()
-    n_steps = scenario.timing.n_steps
-    assert spin_until(executor, lambda: len(efforts) >= n_steps, 10.0), len(efforts)
-    assert player.missed_replies == 0
+    efforts = replay_controller_from_bag(lockstep_bag, scenario, joint, context, executor)
     recorded = read_messages(lockstep_bag, [f"/{joint}/effort"])[f"/{joint}/effort"]
     assert [stamp_ns(m) for _, m in recorded] == [
         e.header.stamp.sec * 10**9 + e.header.stamp.nanosec for e in efforts]
     replayed = [e.effort[0] for e in efforts]
     assert_allclose(replayed, [m.effort[0] for _, m in recorded], rtol=0, atol=1e-12)
-    for node in (controller, player, listener):
-        node.destroy_node()
 
 
 @pytest.mark.parametrize("timing", [{"fast": True}, {"rate": 1.0}, {"rate": 20.0}])

@@ -52,8 +52,8 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from adaptive_joint_ctrl.core.law import (
+    AdaptiveJointLaw,
     AdaptiveLawConfig,
-    JointSample,
     LawOutput,
     LawStep,
     adaptive_config_from_params,
@@ -205,25 +205,11 @@ class ImprovedAdaptiveJointLaw:
         self._last_integrands = state[4:8]
         self.normalisation = state[8]
 
-    def update(self, e: float, edot: float, acc_ref: float, dt: float,
-               inertia: float = 1.0) -> LawOutput:
-        """One control step; arguments as ``AdaptiveJointLaw.update`` (rad, rad/s,
-        rad/s^2, s, kg m^2)."""
-        step = self.propose_update(e, edot, acc_ref, dt, inertia)
-        self.commit(step)
-        return step.output
-
-    def propose(self, sample: JointSample, dt: float) -> LawStep:
-        """``propose_update`` from a ``JointSample``."""
-        return self.propose_update(sample.ref_position - sample.position,
-                                   sample.ref_velocity - sample.velocity,
-                                   sample.ref_acceleration, dt, sample.inertia)
-
-    def compute(self, sample: JointSample, dt: float) -> LawOutput:
-        """``update`` from a ``JointSample``: the ``JointLaw`` interface."""
-        step = self.propose(sample, dt)
-        self.commit(step)
-        return step.output
+    # From a step's arguments or a JointSample to propose_update and commit: the same glue
+    # as the thesis law's.
+    update = AdaptiveJointLaw.update
+    propose = AdaptiveJointLaw.propose
+    compute = AdaptiveJointLaw.compute
 
 
 IMPROVEMENT_KEYS = ("gain_ceiling", "rate_ceiling", "leakage", "freeze_when_saturated")

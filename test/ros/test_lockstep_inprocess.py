@@ -6,36 +6,21 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from adaptive_joint_ctrl.bringup.collector import RunCollector, result_from_record
 from adaptive_joint_ctrl.core.scenario import load_scenario
 from adaptive_joint_ctrl.core.simulation import simulate
 from adaptive_joint_ctrl.interface.topics import PLANT_NODE
-from adaptive_joint_ctrl.testing import scenario_nodes
+from adaptive_joint_ctrl.testing import run_in_one_executor, scenario_nodes
 from plant_sim.model import compiled_step_available
 
 # Full length for the two issue scenarios; ch5_est_p3 (coupled inertia) is cut to 1 s.
 CASES = [("sim1_p1", 3.0), ("sim4_all", 3.0), ("ch5_est_p3", 1.0)]
 
 
-def run_in_process(scenario, context, executor, changes=None, timeout_s=120.0):
-    # The collector first: its readers of the references exist before the generator's
-    # first chunks. Created after the nodes, it once matched the generator only once the
-    # run had gone past the chunks the generator keeps, and the first references were lost.
-    collector = RunCollector(scenario.joint_names, scenario.timing.control_period_ns,
-                             context=context)
-    nodes = scenario_nodes(scenario, context, changes, extra_readers=1)
-    for node in (collector, *nodes.values()):
-        executor.add_node(node)
-    executor.spin_until_future_complete(collector.done, timeout_sec=timeout_s)
-    assert collector.done.done(), "the run did not finish in time"
-    return nodes, collector, result_from_record(collector.record, scenario)
-
-
 @pytest.mark.parametrize("name,duration", CASES)
 def test_lockstep_parity_in_one_process(name, duration, context, executor):
     scenario = load_scenario(name, {"timing.duration_s": duration})
     offline = simulate(scenario)
-    nodes, collector, online = run_in_process(
+    nodes, collector, online = run_in_one_executor(
         scenario, context, executor, {PLANT_NODE: {"extra_subscribers": 1}})
     assert len(online.t) == len(offline.t) == scenario.timing.n_steps
     assert_allclose(online.t, offline.t, rtol=0, atol=0)  # k * period, as offline
@@ -58,7 +43,7 @@ def test_python_plant_step_gives_the_compiled_run(context, executor):
     so a machine without a C compiler reproduces the same runs."""
     scenario = load_scenario("sim4_all", {"timing.duration_s": 3.0})
     offline = simulate(scenario)
-    nodes, _, online = run_in_process(scenario, context, executor, {
+    nodes, _, online = run_in_one_executor(scenario, context, executor, {
         PLANT_NODE: {"extra_subscribers": 1, "plant_step": "python"}})
     assert nodes[PLANT_NODE].plant_step == "python"
     assert nodes[PLANT_NODE].stepper.implementation == "python"

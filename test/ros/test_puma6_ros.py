@@ -18,7 +18,7 @@ from adaptive_joint_ctrl.interface.topics import PLANT_NODE, REFERENCE_NODE, con
 from adaptive_joint_ctrl.nodes.computed_torque_controller import ComputedTorqueControllerNode
 from adaptive_joint_ctrl.nodes.reference_generator import ReferenceGeneratorNode
 from adaptive_joint_ctrl.output.run_files import write_metrics_json, write_timeseries_csv
-from adaptive_joint_ctrl.testing import overrides, scenario_nodes
+from adaptive_joint_ctrl.testing import overrides, run_in_one_executor
 from plant_sim.plant_sim_node import PlantSimNode
 
 EXACT = ("t", "theta_r", "theta", "thetadot", "effort", "applied_effort", "external_torque",
@@ -39,15 +39,8 @@ def short_puma6_all(duration_s: float):
 def test_lockstep_in_one_process_equals_the_offline_run(context, executor):
     scenario = short_puma6_all(0.3)
     offline = simulate(scenario)
-    collector = RunCollector(scenario.joint_names, scenario.timing.control_period_ns,
-                             context=context)
-    nodes = scenario_nodes(scenario, context, {PLANT_NODE: {"extra_subscribers": 1}},
-                           extra_readers=1)
-    for node in (collector, *nodes.values()):
-        executor.add_node(node)
-    executor.spin_until_future_complete(collector.done, timeout_sec=120.0)
-    assert collector.done.done(), "the run did not finish in time"
-    online = result_from_record(collector.record, scenario)
+    _, collector, online = run_in_one_executor(scenario, context, executor,
+                                               {PLANT_NODE: {"extra_subscribers": 1}})
     assert online.joint_names == scenario.joint_names and len(scenario.joint_names) == 6
     assert len(online.t) == scenario.timing.n_steps
     for name in EXACT:

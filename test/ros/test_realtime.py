@@ -6,13 +6,12 @@ import numpy as np
 from numpy.testing import assert_allclose
 from rclpy.node import Node
 
-from adaptive_joint_ctrl.bringup.collector import RunCollector, result_from_record
 from adaptive_joint_ctrl.core.scenario import load_scenario
 from adaptive_joint_ctrl.core.simulation import simulate
 from adaptive_joint_ctrl.interface import conversions, topics
 from adaptive_joint_ctrl.interface.topics import PLANT_NODE
 from adaptive_joint_ctrl.runtime.endpoints import subscription
-from adaptive_joint_ctrl.testing import scenario_nodes, spin_until
+from adaptive_joint_ctrl.testing import run_in_one_executor, scenario_nodes, spin_until
 
 
 def test_realtime_zero_order_hold_and_miss_counting(context, executor):
@@ -56,18 +55,11 @@ def test_realtime_applies_each_fresh_effort_over_its_own_step(context, executor)
     With no miss at all (likely at a 5 ms period) the run is the offline one."""
     scenario = load_scenario("sim1_p3", {"timing.duration_s": 0.5,
                                          "timing.control_period_s": 0.005})
-    collector = RunCollector(scenario.joint_names, scenario.timing.control_period_ns,
-                             context=context)
-    nodes = scenario_nodes(scenario, context, {PLANT_NODE: {"timing_mode": "realtime"}},
-                           extra_readers=1)
-    for node in (collector, *nodes.values()):
-        executor.add_node(node)
-    executor.spin_until_future_complete(collector.done, timeout_sec=60.0)
-    assert collector.done.done(), "the run did not finish in time"
+    nodes, _, online = run_in_one_executor(
+        scenario, context, executor, {PLANT_NODE: {"timing_mode": "realtime"}}, 60.0)
     plant = nodes[PLANT_NODE]
     steps, misses = plant.diagnostics.counters["steps"], plant.diagnostics.counters[
         "deadline_misses"]
-    online = result_from_record(collector.record, scenario)
     own_step = np.sum(online.applied_effort == online.effort, axis=0)
     assert steps == scenario.timing.n_steps and misses < steps
     assert (own_step >= steps - misses).all()
@@ -158,19 +150,12 @@ def test_realtime_injected_misses_hold_the_torque_and_are_counted_apart(context,
     scenario = load_scenario("sim1_p3", {"timing.duration_s": 0.5,
                                          "timing.control_period_s": 0.005,
                                          "timing.miss_rate": 0.3, "timing.miss_seed": 2})
-    collector = RunCollector(scenario.joint_names, scenario.timing.control_period_ns,
-                             context=context)
-    nodes = scenario_nodes(scenario, context, {PLANT_NODE: {"timing_mode": "realtime"}},
-                           extra_readers=1)
-    for node in (collector, *nodes.values()):
-        executor.add_node(node)
-    executor.spin_until_future_complete(collector.done, timeout_sec=60.0)
-    assert collector.done.done(), "the run did not finish in time"
+    nodes, _, online = run_in_one_executor(
+        scenario, context, executor, {PLANT_NODE: {"timing_mode": "realtime"}}, 60.0)
     counters = nodes[PLANT_NODE].diagnostics.counters
     model = scenario.timing.miss_model()
     late = np.array([model.late() for _ in range(counters["steps"])])
     assert counters["injected_misses"] == int(late.sum()) > 0
-    online = result_from_record(collector.record, scenario)
     held = np.vstack([np.zeros((1, 2)), online.applied_effort[:-1]])
     np.testing.assert_array_equal(online.applied_effort[late], held[late])
     # The real misses are the timer's: counted whether or not the step was drawn late,

@@ -24,7 +24,7 @@ from adaptive_joint_ctrl.interface.params_files import controller_values
 from adaptive_joint_ctrl.interface.topics import PLANT_NODE, REFERENCE_NODE
 from adaptive_joint_ctrl.nodes.joint_controller import JointControllerNode
 from adaptive_joint_ctrl.nodes.reference_generator import ReferenceGeneratorNode, chunks_kept
-from adaptive_joint_ctrl.testing import overrides, scenario_nodes, spin_until
+from adaptive_joint_ctrl.testing import overrides, run_in_one_executor, scenario_nodes, spin_until
 
 
 def shoulder_controller(context, **changes):
@@ -125,15 +125,9 @@ def test_the_plant_runs_on_twice_as_long_as_the_reference(context, executor):
     """The reference ends at 1 s and holds its last point; the plant runs 2 s. The run is
     the offline one of 2 s, with no wait, timeout or safe action on the way."""
     scenario = load_scenario("sim1_p1", {"timing.duration_s": 2.0})
-    collector = RunCollector(scenario.joint_names, scenario.timing.control_period_ns,
-                             context=context)
-    nodes = scenario_nodes(scenario, context, {REFERENCE_NODE: {"duration": 1.0}},
-                           extra_readers=1)
-    for node in (collector, *nodes.values()):
-        executor.add_node(node)
-    executor.spin_until_future_complete(collector.done, timeout_sec=120.0)
-    assert collector.done.done()
-    online, offline = result_from_record(collector.record, scenario), simulate(scenario)
+    nodes, _, online = run_in_one_executor(scenario, context, executor,
+                                           {REFERENCE_NODE: {"duration": 1.0}})
+    offline = simulate(scenario)
     assert_allclose(online.theta, offline.theta, rtol=0, atol=0)
     assert_allclose(online.effort, offline.effort, rtol=0, atol=0)
     assert np.abs(online.error[-1]).max() < 1e-5
