@@ -95,7 +95,7 @@ class Interrupted(Exception):
         self.signum = signum
 
 
-# The failures of a run, each with its exit status (Interrupted: 128 + the signal).
+# The failures of a run that end it early (the command line gives each its exit status).
 RUN_FAILURES = (NodeLost, CrossTalk, RecordIncomplete, Interrupted)
 
 # --- processes ---------------------------------------------------------------------
