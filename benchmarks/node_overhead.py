@@ -38,7 +38,7 @@ from rclpy.node import Node
 from rclpy.serialization import serialize_message
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from ros_bare_transport import BareController, BarePlant  # noqa: E402
+from ros_bare_transport import BareController, BarePlant, PlainEffortBuffer, PlainJointStateBuffer  # noqa: E402
 
 from adaptive_joint_ctrl.core.reference import CycloidReference  # noqa: E402
 from adaptive_joint_ctrl.core.scenario import load_scenario  # noqa: E402
@@ -81,11 +81,10 @@ def plant_steps(context: Context, n_total: int
                          parameter_overrides=overrides(node_params(PLANT_NODE)))
     plant.started = True  # as after ~/start: the graph is not waited for here
     plant._publish_state()
-    buffers = [conversions.EffortBuffer(j) for j in plant.joint_names]
-
     # Serialized before the timing, as the transport delivers them to the plant.
-    serialized = [[serialize_message(buffer.effort(k * plant.period_ns, 1.0))
-                   for buffer in buffers] for k in range(n_total)]
+    serialized = [[conversions.EffortBuffer(j).effort(k * plant.period_ns, 1.0)
+                   for j in plant.joint_names] for k in range(n_total)]
+    buffers = [PlainEffortBuffer(j) for j in plant.joint_names]
 
     def node_step(k: int) -> None:
         for joint, data in zip(plant.joint_names, serialized[k]):
@@ -129,7 +128,7 @@ def controller_steps(context: Context, n_total: int
         executor.spin_once(timeout_sec=0.05)
     for each in (reader, node):
         executor.remove_node(each)  # no events queue up while the steps are timed
-    state = conversions.JointStateBuffer(("shoulder",))
+    state = PlainJointStateBuffer(("shoulder",))
 
     def message(k: int) -> JointState:
         return state.fill(k * 1_000_000, (-1.57 + 1e-6 * k,), (0.01,), (0.0,))

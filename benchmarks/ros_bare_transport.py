@@ -23,6 +23,11 @@ A leading ``--realtime-priority N`` puts every thread of the role's process unde
 ``/applied_effort``, ``/disturbance``, ``/<joint>/controller_state``), as the nodes'
 ``record_depth`` does (a realtime bring-up sets it to the run's length).
 
+Messages are a plain rclpy node's (``PlainWire``): objects published, callbacks given
+deserialized messages. A leading ``--serialized`` gives every role the nodes' own wire
+(``SerializedWire``: CDR written by ``conversions``' buffers, raw subscriptions): the
+transport with the message layer's cost taken out as the nodes take it out.
+
 ``plant`` is lockstep: it publishes the next state as soon as every joint answered.
 ``plant-realtime`` publishes on a steady wall-clock timer, as plant_sim's realtime mode,
 and counts a deadline miss when a tick comes before every joint answered the last state.
@@ -33,9 +38,10 @@ When done the plant prints ``key=value`` pairs: ``process_cpu_us_per_step`` and
 
 from __future__ import annotations
 
+import struct
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, MutableSequence, Sequence
 
 import rclpy
 import rclpy.experimental
@@ -47,7 +53,8 @@ from rclpy.parameter import Parameter
 from adaptive_joint_ctrl.core.law import LawOutput
 from adaptive_joint_ctrl.core.reference import ReferenceSample
 from adaptive_joint_ctrl.interface import conversions, topics
-from adaptive_joint_ctrl.interface.conversions import JointState
+from adaptive_joint_ctrl.interface.conversions import Clock as ClockMsg
+from adaptive_joint_ctrl.interface.conversions import JointState, JointTrajectory
 from adaptive_joint_ctrl.interface.topics import TELEMETRY_DEPTH
 from adaptive_joint_ctrl.runtime import scheduling
 from adaptive_joint_ctrl.runtime.diagnostics import LogHistogram
@@ -64,6 +71,146 @@ RESEND_S = 0.25
 RESEND_CHECK_S = 0.02
 
 
+class PlainJointStateBuffer:
+    """One reusable ``sensor_msgs/JointState`` with fixed names, for a per-step publisher.
+
+    A plain rclpy node's way (the nodes publish ``conversions.JointStateBuffer``'s CDR):
+    rclpy serializes a message inside ``publish``, so one object per publisher is
+    refilled every step. Fill, publish, and do not keep the returned message.
+
+    Parameters
+    ----------
+    names : sequence of str
+        Joint names (or labels), fixed for the buffer's life.
+    fields : tuple of str
+        Which of ``position``, ``velocity``, ``effort`` the message carries, each of
+        length ``len(names)``; the others stay empty.
+    """
+
+    def __init__(self, names: Sequence[str],
+                 fields: tuple[str, ...] = conversions.JOINT_STATE_ARRAYS) -> None:
+        unknown = set(fields) - set(conversions.JOINT_STATE_ARRAYS)
+        if unknown:
+            raise ValueError(f"JointState has no array fields {sorted(unknown)}")
+        self._msg = JointState()
+        self._msg.name = list(names)
+        for field in fields:
+            setattr(self._msg, field, [0.0] * len(names))
+        # (argument index in fill, field, the message's own array), written in place.
+        self._targets = tuple((conversions.JOINT_STATE_ARRAYS.index(field), field,
+                               getattr(self._msg, field)) for field in fields)
+        self._stamp = self._msg.header.stamp
+
+    def fill(self, stamp_ns: int, positions: Sequence[float] = (),
+             velocities: Sequence[float] = (), efforts: Sequence[float] = ()) -> JointState:
+        """The message stamped ``stamp_ns`` with the given arrays (rad, rad/s, N m); an
+        array of a field the buffer carries must have one value per name."""
+        self._stamp.sec, self._stamp.nanosec = divmod(stamp_ns, conversions.NS_PER_S)
+        given = (positions, velocities, efforts)
+        for index, field, target in self._targets:
+            _write_in_place(target, given[index], field)
+        return self._msg
+
+    @property
+    def message(self) -> JointState:
+        """The message as last filled, to publish again unchanged (a repeated answer)."""
+        return self._msg
+
+
+def _write_in_place(target: MutableSequence[float], values: Sequence[float],
+                    field: str) -> None:
+    if len(values) != len(target):
+        raise ValueError(f"{field} needs {len(target)} values, got {len(values)}")
+    for i, value in enumerate(values):
+        target[i] = value
+
+
+class PlainEffortBuffer(PlainJointStateBuffer):
+    """The reusable ``/<joint>/effort`` message of one joint (see ``effort_msg``)."""
+
+    def __init__(self, joint: str) -> None:
+        super().__init__((joint,), ("effort",))
+
+    def effort(self, stamp_ns: int, effort: float) -> JointState:
+        return self.fill(stamp_ns, efforts=(effort,))
+
+
+class PlainControllerStateBuffer(PlainJointStateBuffer):
+    """The reusable controller state message (see ``controller_state_msg``)."""
+
+    def __init__(self) -> None:
+        super().__init__(conversions.CONTROLLER_STATE_FIELDS, ("position",))
+
+    def state(self, stamp_ns: int, e: float, edot: float, out: LawOutput) -> JointState:
+        return self.fill(stamp_ns, positions=conversions._controller_state_values(e, edot, out))
+
+
+class PlainClockBuffer:
+    """The reusable ``/clock`` message of a sim-time publisher."""
+
+    def __init__(self) -> None:
+        self._msg = ClockMsg()
+
+    def clock(self, ns: int) -> ClockMsg:
+        stamp = self._msg.clock
+        stamp.sec, stamp.nanosec = divmod(ns, conversions.NS_PER_S)
+        return self._msg
+
+
+class PlainWire:
+    """A plain rclpy node's messages: objects published, callbacks given deserialized
+    messages (the yardstick of the benchmark's ratios)."""
+
+    raw = False
+    joint_state_buffer = PlainJointStateBuffer
+    effort_buffer = PlainEffortBuffer
+    controller_state_buffer = PlainControllerStateBuffer
+    clock_buffer = PlainClockBuffer
+
+    @staticmethod
+    def stamp_ns(msg: JointState) -> int:
+        return conversions.time_to_ns(msg.header.stamp)
+
+    @staticmethod
+    def chunk(joint: str, times_ns: list[int], samples: list[ReferenceSample]) -> JointTrajectory:
+        return conversions.reference_msg(joint, 0, times_ns, samples)
+
+    @staticmethod
+    def restamped(chunk: JointTrajectory, stamp_ns: int) -> JointTrajectory:
+        chunk.header.stamp = conversions.ns_to_time(stamp_ns)
+        return chunk
+
+
+_STAMP = struct.Struct("<iI")
+
+
+class SerializedWire:
+    """The nodes' own way (``--serialized``): CDR written by ``conversions``' buffers,
+    callbacks given the raw bytes, of which they read the stamp only."""
+
+    raw = True
+    joint_state_buffer = conversions.JointStateBuffer
+    effort_buffer = conversions.EffortBuffer
+    controller_state_buffer = conversions.ControllerStateBuffer
+    clock_buffer = conversions.ClockBuffer
+
+    @staticmethod
+    def stamp_ns(data: bytes) -> int:
+        sec, nanosec = _STAMP.unpack_from(data, 4)
+        return sec * conversions.NS_PER_S + nanosec
+
+    @staticmethod
+    def chunk(joint: str, times_ns: list[int], samples: list[ReferenceSample]) -> bytes:
+        return conversions.ReferenceChunkBuffer(joint, len(times_ns)).fill(0, times_ns, samples)
+
+    @staticmethod
+    def restamped(chunk: bytes, stamp_ns: int) -> bytes:
+        return chunk[:4] + _STAMP.pack(*divmod(stamp_ns, conversions.NS_PER_S)) + chunk[12:]
+
+
+WIRE: type[PlainWire] | type[SerializedWire] = PlainWire
+
+
 class BarePlant:
     """The plant's publishers and buffers, filled the way plant_sim fills them."""
 
@@ -78,11 +225,11 @@ class BarePlant:
         self._clock = publisher(node, topics.CLOCK, record_depth)
         self._applied = publisher(node, topics.APPLIED_EFFORT, record_depth)
         self._disturbance = publisher(node, topics.DISTURBANCE, record_depth)
-        self._joint_buffers = [conversions.JointStateBuffer((j,)) for j in joints]
-        self._states_buffer = conversions.JointStateBuffer(joints)
-        self._applied_buffer = conversions.JointStateBuffer(joints, ("effort",))
-        self._disturbance_buffer = conversions.JointStateBuffer(joints, ("effort",))
-        self._clock_buffer = conversions.ClockBuffer()
+        self._joint_buffers = [WIRE.joint_state_buffer((j,)) for j in joints]
+        self._states_buffer = WIRE.joint_state_buffer(joints)
+        self._applied_buffer = WIRE.joint_state_buffer(joints, ("effort",))
+        self._disturbance_buffer = WIRE.joint_state_buffer(joints, ("effort",))
+        self._clock_buffer = WIRE.clock_buffer()
 
     def publish_inputs(self) -> None:
         """The controllers' inputs and the clock: what the loop waits on."""
@@ -114,7 +261,7 @@ class BarePlant:
         as plant_sim publishes them. An answer to another step (a repeated answer to a
         resent state) is ignored, as plant_sim ignores it."""
         stamp = self.step * self.period_ns
-        if conversions.time_to_ns(msg.header.stamp) != stamp:
+        if WIRE.stamp_ns(msg) != stamp:
             return
         answered.add(joint)
         if len(answered) < len(self.joints):
@@ -134,18 +281,18 @@ class BareController:
         self._state = publisher(node, topics.CONTROLLER_STATE, record_depth,
                                 name=topics.controller_state_name(joint).lstrip("/"))
         self._out = LawOutput(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False)
-        self._effort_buffer = conversions.EffortBuffer(joint)
-        self._state_buffer = conversions.ControllerStateBuffer()
+        self._effort_buffer = WIRE.effort_buffer(joint)
+        self._state_buffer = WIRE.controller_state_buffer()
 
     def on_state(self, msg: JointState) -> None:
-        stamp = conversions.time_to_ns(msg.header.stamp)
+        stamp = WIRE.stamp_ns(msg)
         self._effort.publish(self._effort_buffer.effort(stamp, 0.0))
         self._state.publish(self._state_buffer.state(stamp, 0.0, 0.0, self._out))
 
 
 def subscribe_efforts(node: Node, joints: list[str], on_effort: Callable) -> list:
     return [subscription(node, topics.effort(j), lambda m, j=j: on_effort(j, m),
-                         topics.CONTROL_INPUT) for j in joints]
+                         topics.CONTROL_INPUT, raw=WIRE.raw) for j in joints]
 
 
 def wait_for_graph(executor, subs: list, pubs: list) -> None:
@@ -167,7 +314,7 @@ class BareReference:
         self._pubs = [publisher(node, topics.reference(j), depth=STREAM_CHUNKS) for j in joints]
         times = [k * period_ns for k in range(CHUNK_POINTS)]
         samples = [ReferenceSample(0.0, 0.0, 0.0)] * CHUNK_POINTS
-        self._chunks = [conversions.reference_msg(j, 0, times, samples) for j in joints]
+        self._chunks = [WIRE.chunk(j, times, samples) for j in joints]
         self._next_k = 0
         self.top_up()
         node.create_timer(0.01, self.top_up, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -175,10 +322,9 @@ class BareReference:
     def top_up(self) -> None:
         last_k = self.node.get_clock().now().nanoseconds // self.period_ns + HORIZON_STEPS
         while self._next_k <= last_k:
-            stamp = conversions.ns_to_time(self._next_k * self.period_ns)
+            stamp_ns = self._next_k * self.period_ns
             for pub, chunk in zip(self._pubs, self._chunks):
-                chunk.header.stamp = stamp
-                pub.publish(chunk)
+                pub.publish(WIRE.restamped(chunk, stamp_ns))
             self._next_k += CHUNK_POINTS
 
 
@@ -195,8 +341,9 @@ def controller_node(joint: str, record_depth: int = TELEMETRY_DEPTH) -> Node:
     with the subscriptions' QoS of joint_controller."""
     node = rclpy.create_node(f"bare_{joint}_controller")
     controller = BareController(node, joint, record_depth)
-    subscription(node, topics.joint_state(joint), controller.on_state, topics.CONTROL_INPUT)
-    subscription(node, topics.reference(joint), lambda _msg: None)
+    subscription(node, topics.joint_state(joint), controller.on_state, topics.CONTROL_INPUT,
+                 raw=WIRE.raw)
+    subscription(node, topics.reference(joint), lambda _msg: None, raw=WIRE.raw)
     return node
 
 
@@ -271,7 +418,7 @@ def run_plant_realtime(n_ticks: int, period_s: float, joints: list[str],
         plant.step += 1
 
     def on_effort(joint: str, msg) -> None:
-        if conversions.time_to_ns(msg.header.stamp) == (plant.step - 1) * plant.period_ns:
+        if WIRE.stamp_ns(msg) == (plant.step - 1) * plant.period_ns:
             answered.add(joint)
             latency.add(1e9 * (time.monotonic() - published_at[0]))
             if len(answered) == len(joints):
@@ -307,6 +454,7 @@ def spin_forever(nodes: list[Node]) -> None:
 
 
 def main() -> None:
+    global WIRE
     args = sys.argv[1:]
     priority, record_depth = 0, TELEMETRY_DEPTH
     while args[0].startswith("--"):
@@ -314,6 +462,10 @@ def main() -> None:
             priority = int(args[1])
         elif args[0] == "--record-depth":
             record_depth = int(args[1])
+        elif args[0] == "--serialized":
+            WIRE = SerializedWire
+            args = args[1:]
+            continue
         else:
             raise SystemExit(f"unknown option {args[0]}")
         args = args[2:]

@@ -4,13 +4,17 @@ callbacks) measured in the same run:
 - lockstep ``sim4_all``, one process per node, against the bare transport's processes
   (A-B-A rounds), and through the bring-up with its collector;
 - the same composed (``arm_container``: every node in one process) against the in-process
-  bare transport, in interleaved A/B rounds;
+  bare transport, in interleaved rounds;
 - realtime at 1 kHz and 500 Hz, one process per node, and composed at 1 kHz (runs of
   ``--composed-realtime-s``), each beside its bare transport in the same mode;
 - throughput against the number of joints (two-link ``sim4_all``, six-joint ``puma6_all``),
   one process per node and composed, each beside the bare transport with as many
   controllers, and where a composed step's CPU goes (plant dynamics, laws, messages);
 - the controller's compute time per step outside ROS.
+
+The bare transport publishes and takes plain rclpy message objects; each lockstep part
+also runs it with the nodes' own serialized wire (``--serialized``), the transport with the
+message layer's cost taken out as the nodes take it out, and gives the ratio against both.
 
     .venv/bin/python benchmarks/ros_lockstep_benchmark.py [--rounds 5] [--steps 3000]
     .venv/bin/python benchmarks/ros_lockstep_benchmark.py --composed-only
@@ -57,11 +61,15 @@ HERE = Path(__file__).resolve().parent
 
 
 def bare_limit(n_steps: int, joints: list[str], period_s: float | None = None,
-               realtime_priority: int = 0, composed: bool = False) -> dict[str, float]:
+               realtime_priority: int = 0, composed: bool = False,
+               serialized: bool = False) -> dict[str, float]:
     """The empty-callback topology's figures (``ros_bare_transport.py``): lockstep, or
     realtime on a ``period_s`` timer, under ``SCHED_FIFO`` if ``realtime_priority``; a
-    process per node, or (``composed``) all in one. Keys as printed by its plant."""
+    process per node, or (``composed``) all in one; plain rclpy messages, or
+    (``serialized``) the nodes' own CDR. Keys as printed by its plant."""
     script = [sys.executable, str(HERE / "ros_bare_transport.py")]
+    if serialized:
+        script.append("--serialized")
     if realtime_priority:
         script += ["--realtime-priority", str(realtime_priority)]
     if period_s is not None:  # as the bring-up sets the nodes' record_depth
@@ -210,7 +218,7 @@ def law_compute_us(n_steps: int = 3000, repeats: int = 5, evict: bool = False
 def lockstep_rounds(rounds: int, n_steps: int, joints: list[str]) -> None:
     """Each round runs the bare transport before and after the system (A-B-A): the
     machine's speed drifts within minutes, and the mean of the two brackets the run."""
-    system, bare, bringup = [], [], []
+    system, bare, floor, bringup = [], [], [], []
     for round_ in range(rounds):
         bare_run = bare_limit(n_steps, joints)
         try:
@@ -220,6 +228,7 @@ def lockstep_rounds(rounds: int, n_steps: int, joints: list[str]) -> None:
             continue
         system.append(run["steps_per_wall_s"])
         bare_after = bare_limit(n_steps, joints)
+        floor.append(bare_limit(n_steps, joints, serialized=True)["steps_per_wall_s"])
         bare.append(0.5 * (bare_run["steps_per_wall_s"] + bare_after["steps_per_wall_s"]))
         bare_cpu = 0.5 * (bare_run["process_cpu_us_per_step"]
                           + bare_after["process_cpu_us_per_step"])
@@ -227,7 +236,8 @@ def lockstep_rounds(rounds: int, n_steps: int, joints: list[str]) -> None:
         bringup.append(float(diag["steps_per_wall_s"]))
         print(f"round {round_ + 1}: processes {system[-1]:.0f} steps/s, bare transport "
               f"{bare_run['steps_per_wall_s']:.0f} before and "
-              f"{bare_after['steps_per_wall_s']:.0f} after, ratio {system[-1] / bare[-1]:.2f}; "
+              f"{bare_after['steps_per_wall_s']:.0f} after, ratio {system[-1] / bare[-1]:.2f} "
+              f"(serialized bare {floor[-1]:.0f}, ratio {system[-1] / floor[-1]:.2f}); "
               f"plant process CPU per step {run['process_cpu_us_per_step']:.0f} us (bare "
               f"{bare_cpu:.0f} us); bring-up with its collector {bringup[-1]:.0f} steps/s; "
               + "; ".join(f"{k} {v}" for k, v in diag.items() if "compute" in k), flush=True)
@@ -239,28 +249,40 @@ def lockstep_rounds(rounds: int, n_steps: int, joints: list[str]) -> None:
     print(f"lockstep sim4_all, a process per node: median {s:.0f} steps/s = {s / 1000:.2f}x "
           f"real time; bare transport median {b:.0f} steps/s; ratio per round "
           f"{min(ratios):.2f} to {max(ratios):.2f}, median {statistics.median(ratios):.2f} "
-          f"(target >= 0.8); bring-up with its collector: median "
+          f"(target >= 0.8); against the serialized bare transport, median "
+          f"{statistics.median(x / y for x, y in zip(system, floor)):.2f}; "
+          f"bring-up with its collector: median "
           f"{statistics.median(bringup):.0f} steps/s", flush=True)
 
 
 def composed_lockstep_rounds(rounds: int, n_steps: int, joints: list[str],
                              scenario: str = "sim4_all") -> str:
-    """Interleaved A/B rounds, the order swapped every round: ``arm_container`` alone and
-    the in-process bare transport. Returns the closing line (printed last by ``main``)."""
-    composed, ratios = [], []
+    """Interleaved rounds, the order rotated every round: ``arm_container`` alone, the
+    in-process bare transport (plain rclpy messages: the yardstick of the ratio) and the
+    same with the nodes' serialized wire. Returns the closing line (printed last by
+    ``main``)."""
+    order = ("bare", "composed", "serialized")
+    composed, ratios, floor_ratios = [], [], []
     for round_ in range(rounds):
         runs = {}
-        for kind in (("bare", "composed") if round_ % 2 == 0 else ("composed", "bare")):
-            runs[kind] = (bare_limit(n_steps, joints, composed=True) if kind == "bare" else
-                          alone(scenario, n_steps / 1000.0, composed=True))
+        for kind in order[round_ % 3:] + order[:round_ % 3]:
+            runs[kind] = (alone(scenario, n_steps / 1000.0, composed=True)
+                          if kind == "composed" else
+                          bare_limit(n_steps, joints, composed=True,
+                                     serialized=kind == "serialized"))
         composed.append(runs["composed"]["steps_per_wall_s"])
         ratios.append(composed[-1] / runs["bare"]["steps_per_wall_s"])
+        floor_ratios.append(composed[-1] / runs["serialized"]["steps_per_wall_s"])
         print(f"composed round {round_ + 1}: arm_container {composed[-1]:.0f} steps/s, "
               f"{runs['composed']['process_cpu_us_per_step']:.0f} us of CPU per step; "
               f"in-process bare transport {runs['bare']['steps_per_wall_s']:.0f} steps/s, "
-              f"{runs['bare']['process_cpu_us_per_step']:.0f} us; ratio {ratios[-1]:.2f}",
-              flush=True)
+              f"{runs['bare']['process_cpu_us_per_step']:.0f} us; ratio {ratios[-1]:.2f}; "
+              f"serialized {runs['serialized']['steps_per_wall_s']:.0f} steps/s, "
+              f"{runs['serialized']['process_cpu_us_per_step']:.0f} us; ratio "
+              f"{floor_ratios[-1]:.2f}", flush=True)
     median = statistics.median(composed)
+    print(f"composed lockstep {scenario}: ratio {statistics.median(floor_ratios):.2f} of the "
+          "in-process bare transport with the nodes' serialized wire", flush=True)
     return (f"composed lockstep {scenario}: median {median:.0f} steps/s = {median / 1000:.2f}x "
             f"real time; ratio {statistics.median(ratios):.2f} of the in-process bare "
             "transport")

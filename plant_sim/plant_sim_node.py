@@ -213,6 +213,8 @@ class PlantSimNode(Node):
                          topics.CONTROL_INPUT, raw=True)
             for j in self.joint_names]
         self._joint_index = {j: i for i, j in enumerate(self.joint_names)}
+        self._effort_readers = {j: conversions.JointStateReader((j,), ("effort",))
+                                for j in self.joint_names}
         self._joint_buffers = [conversions.JointStateBuffer((j,)) for j in self.joint_names]
         self._states_buffer = conversions.JointStateBuffer(self.joint_names)
         self._applied_buffer = conversions.JointStateBuffer(self.joint_names, ("effort",))
@@ -333,7 +335,7 @@ class PlantSimNode(Node):
 
     def _on_serialized_effort(self, joint: str, data: bytes) -> None:
         try:
-            msg = conversions.joint_state_from_serialized(data)
+            msg = self._effort_readers[joint].read(data)
         except BadInput as error:
             self.diagnostics.bad_input(error.kind, f"{joint}/effort rejected: {error}")
             return

@@ -128,8 +128,8 @@ def test_any_input_gives_a_finite_bounded_effort_or_none(law_type, limit, values
         if isinstance(out, Refusal):
             assert out.kind in (IMPLAUSIBLE, NON_FINITE)
             continue
-        _, effort = conversions.parse_effort(buffer.effort(k * 1_000_000, out.effort),
-                                             "shoulder")
+        _, effort = conversions.parse_effort(conversions.joint_state_from_serialized(
+            buffer.effort(k * 1_000_000, out.effort)), "shoulder")
         assert math.isfinite(effort) and abs(effort) <= bound
         assert all(math.isfinite(v) for v in state_of(law))
 

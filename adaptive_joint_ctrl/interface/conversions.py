@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import math
 import struct
-from collections.abc import Callable, Mapping, MutableSequence, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from operator import itemgetter
 from typing import Any, NamedTuple
 
 from builtin_interfaces.msg import Duration as DurationMsg
@@ -29,8 +30,8 @@ from adaptive_joint_ctrl.core.reference import ReferenceSample
 from adaptive_joint_ctrl.core.trajectory import Trajectory, TrajectoryPoint
 
 __all__ = ["BadInput", "Clock", "ClockBuffer", "ControllerStateBuffer", "DiagnosticArray",
-           "EffortBuffer", "JointState", "JointStateBuffer", "JointTrajectory",
-           "ReferenceChunkBuffer"]
+           "EffortBuffer", "JointState", "JointStateBuffer", "JointStateReader", "JointTrajectory",
+           "ReferenceChunkBuffer", "ReferenceChunkReader"]
 
 NS_PER_S = 1_000_000_000
 
@@ -52,6 +53,9 @@ FUTURE_STAMP = "future_stamp"
 # A value beyond a plausibility bound, and a non-finite one: the guard's keys.
 NON_FINITE = guard.NON_FINITE
 IMPLAUSIBLE = guard.IMPLAUSIBLE
+
+# The XCDR1 encapsulation header of a little-endian plain CDR sample, as Fast DDS writes it.
+_CDR_LE = b"\x00\x01"
 
 
 class BadInput(ValueError):
@@ -112,12 +116,86 @@ def joint_state_msg(stamp_ns: int, names: Sequence[str], positions: Sequence[flo
 JOINT_STATE_ARRAYS = ("position", "velocity", "effort")
 
 
-class JointStateBuffer:
-    """One reusable ``sensor_msgs/JointState`` with fixed names, for a per-step publisher.
+class _CdrLayout:
+    """The little-endian CDR (XCDR1) layout of one message of a fixed shape, as one
+    ``struct.Struct``: constants (strings, sequence lengths) are written once into the
+    argument list and the variable fields are slots in it, so a sample is one ``pack``.
 
-    rclpy serializes a message inside ``publish``, so one object per publisher can be
-    refilled every step: writing its arrays in place costs ~1 us against ~5 us for a new
-    message (docs/performance.md). Fill, publish, and do not keep the returned message.
+    Alignment counts from after the 4-byte encapsulation header, as Fast DDS's does.
+    """
+
+    def __init__(self) -> None:
+        self._format = ["<4s"]
+        self.args: list[Any] = [_CDR_LE + b"\x00\x00"]
+        self._offset = 0
+
+    def _field(self, code: str, size: int, value: Any) -> int:
+        pad = -self._offset & (size - 1)
+        if pad:
+            self._format.append(f"{pad}x")
+        self._format.append(code)
+        self._offset += pad + size
+        self.args.append(value)
+        return len(self.args) - 1
+
+    def int32(self, value: int = 0) -> int:
+        return self._field("i", 4, value)
+
+    def uint32(self, value: int = 0) -> int:
+        return self._field("I", 4, value)
+
+    def float64(self, value: float = 0.0) -> int:
+        return self._field("d", 8, value)
+
+    def string(self, text: str) -> None:
+        if "\x00" in text:
+            raise ValueError(f"{text!r}: a ROS string cannot hold a NUL character")
+        encoded = text.encode() + b"\x00"
+        self.uint32(len(encoded))
+        self._format.append(f"{len(encoded)}s")
+        self._offset += len(encoded)
+        self.args.append(encoded)
+
+    def strings(self, texts: Sequence[str]) -> None:
+        self.uint32(len(texts))
+        for text in texts:
+            self.string(text)
+
+    def float64s(self, count: int) -> list[int]:
+        """A ``float64[]`` of ``count`` values: their slots."""
+        self.uint32(count)
+        return [self.float64() for _ in range(count)]
+
+    def stamp(self) -> tuple[int, int]:
+        """A ``builtin_interfaces/Time`` or ``Duration``: the slots of sec, nanosec."""
+        return self.int32(), self.uint32()
+
+    def compile(self) -> struct.Struct:
+        return struct.Struct("".join(self._format))
+
+
+def _joint_state_layout(names: Sequence[str], fields: tuple[str, ...]
+                        ) -> tuple[_CdrLayout, tuple[int, int], list[list[int]]]:
+    """A ``JointState``'s layout with an empty ``frame_id``: the layout, the stamp's
+    slots and those of position, velocity and effort (empty for a field not carried)."""
+    unknown = set(fields) - set(JOINT_STATE_ARRAYS)
+    if unknown:
+        raise ValueError(f"JointState has no array fields {sorted(unknown)}")
+    layout = _CdrLayout()
+    stamp = layout.stamp()
+    layout.string("")
+    layout.strings(names)
+    arrays = [layout.float64s(len(names) if field in fields else 0)
+              for field in JOINT_STATE_ARRAYS]
+    return layout, stamp, arrays
+
+
+class JointStateBuffer:
+    """The serialized ``sensor_msgs/JointState`` of a per-step publisher, with fixed names.
+
+    ``fill`` writes the sample's CDR in one ``struct.pack`` (~1 us) and returns the bytes,
+    which ``Publisher.publish`` sends as they are: rclpy's conversion of a message object
+    costs ~5 us more per publication (docs/performance.md). ``frame_id`` is empty.
 
     Parameters
     ----------
@@ -130,72 +208,69 @@ class JointStateBuffer:
 
     def __init__(self, names: Sequence[str],
                  fields: tuple[str, ...] = JOINT_STATE_ARRAYS) -> None:
-        unknown = set(fields) - set(JOINT_STATE_ARRAYS)
-        if unknown:
-            raise ValueError(f"JointState has no array fields {sorted(unknown)}")
-        self._msg = JointState()
-        self._msg.name = list(names)
-        for field in fields:
-            setattr(self._msg, field, [0.0] * len(names))
-        # (argument index in fill, field, the message's own array), written in place.
-        self._targets = tuple((JOINT_STATE_ARRAYS.index(field), field,
-                               getattr(self._msg, field)) for field in fields)
-        self._stamp = self._msg.header.stamp
+        layout, self._stamp_slots, arrays = _joint_state_layout(names, fields)
+        # (argument index in fill, field, its slots) of the carried fields.
+        self._targets = tuple((index, field, slots) for index, (field, slots) in
+                              enumerate(zip(JOINT_STATE_ARRAYS, arrays)) if field in fields)
+        self._args = layout.args
+        self._struct = layout.compile()
+        self._data = self._struct.pack(*self._args)
 
     def fill(self, stamp_ns: int, positions: Sequence[float] = (),
-             velocities: Sequence[float] = (), efforts: Sequence[float] = ()) -> JointState:
-        """The message stamped ``stamp_ns`` with the given arrays (rad, rad/s, N m); an
-        array of a field the buffer carries must have one value per name."""
-        self._stamp.sec, self._stamp.nanosec = divmod(stamp_ns, NS_PER_S)
+             velocities: Sequence[float] = (), efforts: Sequence[float] = ()) -> bytes:
+        """The serialized message stamped ``stamp_ns`` with the given arrays (rad, rad/s,
+        N m); an array of a field the buffer carries must have one value per name."""
+        args = self._args
+        sec_slot, nanosec_slot = self._stamp_slots
+        args[sec_slot], args[nanosec_slot] = divmod(stamp_ns, NS_PER_S)
         given = (positions, velocities, efforts)
-        for index, field, target in self._targets:
-            _write_in_place(target, given[index], field)
-        return self._msg
+        for index, field, slots in self._targets:
+            _write_slots(args, slots, given[index], field)
+        self._data = self._struct.pack(*args)
+        return self._data
 
     @property
-    def message(self) -> JointState:
+    def message(self) -> bytes:
         """The message as last filled, to publish again unchanged (a repeated answer)."""
-        return self._msg
+        return self._data
 
 
-def _write_in_place(target: MutableSequence[float], values: Sequence[float],
-                    field: str) -> None:
-    if len(values) != len(target):
-        raise ValueError(f"{field} needs {len(target)} values, got {len(values)}")
-    for i, value in enumerate(values):
-        target[i] = value
+def _write_slots(args: list[Any], slots: Sequence[int], values: Sequence[float],
+                 field: str) -> None:
+    if len(values) != len(slots):
+        raise ValueError(f"{field} needs {len(slots)} values, got {len(values)}")
+    for slot, value in zip(slots, values):
+        args[slot] = value
 
 
 class EffortBuffer(JointStateBuffer):
-    """The reusable ``/<joint>/effort`` message of one joint (see ``effort_msg``)."""
+    """The serialized ``/<joint>/effort`` message of one joint (see ``effort_msg``)."""
 
     def __init__(self, joint: str) -> None:
         super().__init__((joint,), ("effort",))
 
-    def effort(self, stamp_ns: int, effort: float) -> JointState:
+    def effort(self, stamp_ns: int, effort: float) -> bytes:
         return self.fill(stamp_ns, efforts=(effort,))
 
 
 class ControllerStateBuffer(JointStateBuffer):
-    """The reusable controller state message (see ``controller_state_msg``)."""
+    """The serialized controller state message (see ``controller_state_msg``)."""
 
     def __init__(self) -> None:
         super().__init__(CONTROLLER_STATE_FIELDS, ("position",))
 
-    def state(self, stamp_ns: int, e: float, edot: float, out: LawOutput) -> JointState:
+    def state(self, stamp_ns: int, e: float, edot: float, out: LawOutput) -> bytes:
         return self.fill(stamp_ns, positions=_controller_state_values(e, edot, out))
 
 
+_CLOCK = struct.Struct("<4siI")
+
+
 class ClockBuffer:
-    """The reusable ``/clock`` message of a sim-time publisher."""
+    """The serialized ``/clock`` message of a sim-time publisher."""
 
-    def __init__(self) -> None:
-        self._msg = Clock()
-
-    def clock(self, ns: int) -> Clock:
-        stamp = self._msg.clock
-        stamp.sec, stamp.nanosec = divmod(ns, NS_PER_S)
-        return self._msg
+    def clock(self, ns: int) -> bytes:
+        return _CLOCK.pack(_CDR_LE + b"\x00\x00", *divmod(ns, NS_PER_S))
 
 
 def _finite(values: Sequence[float], what: str) -> None:
@@ -240,8 +315,6 @@ class SerializedJointState(NamedTuple):
 
 _STAMP_AND_LENGTH = struct.Struct("<iII")
 _LENGTH = struct.Struct("<I")
-# The XCDR1 encapsulation header of a little-endian plain CDR sample, as Fast DDS writes it.
-_CDR_LE = b"\x00\x01"
 
 
 def _doubles(view: memoryview, offset: int) -> tuple[tuple[float, ...], int]:
@@ -302,6 +375,41 @@ def joint_state_from_serialized(data: bytes) -> SerializedJointState | JointStat
     that neither reads raise ``BadInput`` (``malformed``).
     """
     return _from_serialized(data, _read_joint_state_cdr, JointState, "sensor_msgs/JointState")
+
+
+class JointStateReader:
+    """Reads a serialized ``sensor_msgs/JointState`` of one shape (``names``, the arrays
+    of ``fields``, an empty ``frame_id``: what ``JointStateBuffer`` writes) in one
+    ``struct.unpack``; a sample of any other shape or encoding goes through
+    ``joint_state_from_serialized``. The per-step inputs (a joint's state, an effort)
+    come in one shape, and the general reader spends ~5 us in its Python frames.
+    """
+
+    def __init__(self, names: Sequence[str],
+                 fields: tuple[str, ...] = JOINT_STATE_ARRAYS) -> None:
+        layout, stamp, arrays = _joint_state_layout(names, fields)
+        self._struct = layout.compile()
+        variable = {*stamp, *(slot for slots in arrays for slot in slots)}
+        constant = [i for i in range(len(layout.args)) if i not in variable]
+        self._constants = itemgetter(*constant)
+        self._expected = self._constants(layout.args)
+        self._stamp = itemgetter(*stamp)
+        # Each array's values are consecutive in the unpacked tuple.
+        self._arrays = [slice(slots[0], slots[-1] + 1) if slots else slice(0, 0)
+                        for slots in arrays]
+        self._names = tuple(names)
+
+    def read(self, data: bytes) -> SerializedJointState | JointState:
+        """``data`` read as ``joint_state_from_serialized`` reads it (``BadInput``
+        ``malformed`` for bytes no reader takes)."""
+        if len(data) == self._struct.size:
+            values = self._struct.unpack(data)
+            if self._constants(values) == self._expected:
+                position, velocity, effort = self._arrays
+                return SerializedJointState(_Header(_Stamp(*self._stamp(values))),
+                                            self._names, values[position],
+                                            values[velocity], values[effort])
+        return joint_state_from_serialized(data)
 
 
 def _from_serialized(data: bytes, read_cdr: Callable[[bytes], Any], msg_type: type,
@@ -464,35 +572,50 @@ def reference_msg(joint: str, stamp_ns: int, times_ns: Sequence[int],
     return msg
 
 
+def _chunk_layout(joint: str, n_points: int
+                  ) -> tuple[_CdrLayout, tuple[int, int], list[tuple[int, ...]]]:
+    """A reference chunk's layout (``reference_msg``'s shape, empty ``frame_id``): the
+    layout, the stamp's slots and, per point, the slots of position, velocity,
+    acceleration, and time_from_start's sec and nanosec."""
+    layout = _CdrLayout()
+    stamp = layout.stamp()
+    layout.string("")
+    layout.strings((joint,))
+    layout.uint32(n_points)
+    points = []
+    for _ in range(n_points):
+        values = [*layout.float64s(1), *layout.float64s(1), *layout.float64s(1)]
+        layout.float64s(0)  # effort
+        points.append((*values, *layout.stamp()))
+    return layout, stamp, points
+
+
 class ReferenceChunkBuffer:
-    """One reusable one-joint ``JointTrajectory`` of ``n_points`` points with positions,
-    velocities and accelerations: the reference generator's chunk, refilled in place
-    (like ``JointStateBuffer``; a new message costs a ``JointTrajectoryPoint`` and a
-    ``Duration`` per point)."""
+    """The serialized one-joint ``JointTrajectory`` of ``n_points`` points with positions,
+    velocities and accelerations: the reference generator's chunk, written in one
+    ``struct.pack`` like ``JointStateBuffer`` (rclpy's conversion of the message object
+    costs a ``JointTrajectoryPoint`` and a ``Duration`` per point)."""
 
     def __init__(self, joint: str, n_points: int) -> None:
         self._joint = joint
-        self._msg = JointTrajectory()
-        self._msg.joint_names = [joint]
-        self._msg.points = [JointTrajectoryPoint(positions=[0.0], velocities=[0.0],
-                                                 accelerations=[0.0])
-                            for _ in range(n_points)]
-        self._points = [(p.positions, p.velocities, p.accelerations, p.time_from_start)
-                        for p in self._msg.points]
+        layout, self._stamp_slots, self._points = _chunk_layout(joint, n_points)
+        self._args = layout.args
+        self._struct = layout.compile()
 
     def fill(self, stamp_ns: int, times_ns: Sequence[int],
-             samples: Sequence[ReferenceSample]) -> JointTrajectory:
-        """``reference_msg(joint, stamp_ns, times_ns, samples)``, in this buffer when the
-        number of points is its own (else a new message)."""
+             samples: Sequence[ReferenceSample]) -> bytes | JointTrajectory:
+        """``reference_msg(joint, stamp_ns, times_ns, samples)`` serialized, when the
+        number of points is the buffer's own (else that message)."""
         if len(times_ns) != len(self._points) or len(samples) != len(self._points):
             return reference_msg(self._joint, stamp_ns, times_ns, samples)
-        stamp = self._msg.header.stamp
-        stamp.sec, stamp.nanosec = divmod(stamp_ns, NS_PER_S)
-        for (position, velocity, acceleration, offset), t_ns, sample in zip(
+        args = self._args
+        sec_slot, nanosec_slot = self._stamp_slots
+        args[sec_slot], args[nanosec_slot] = divmod(stamp_ns, NS_PER_S)
+        for (position, velocity, acceleration, sec, nanosec), t_ns, sample in zip(
                 self._points, times_ns, samples):
-            position[0], velocity[0], acceleration[0] = sample
-            offset.sec, offset.nanosec = divmod(t_ns - stamp_ns, NS_PER_S)
-        return self._msg
+            args[position], args[velocity], args[acceleration] = sample
+            args[sec], args[nanosec] = divmod(t_ns - stamp_ns, NS_PER_S)
+        return self._struct.pack(*args)
 
 
 def _fields_of(point: JointTrajectoryPoint, index: int) -> tuple[int, int, int]:
@@ -558,6 +681,48 @@ def trajectory_from_serialized(data: bytes) -> SerializedTrajectory | JointTraje
     ``BadInput`` (``malformed``) for bytes neither reads."""
     return _from_serialized(data, _read_trajectory_cdr, JointTrajectory,
                             "trajectory_msgs/JointTrajectory")
+
+
+class ReferenceChunkReader:
+    """Reads a serialized reference chunk of ``joint`` (the shape ``ReferenceChunkBuffer``
+    writes, of any number of points up to ``max_points``) in one ``struct.unpack``; any
+    other sample goes through ``trajectory_from_serialized``, as ``JointStateReader``.
+    """
+
+    def __init__(self, joint: str, max_points: int = 1000) -> None:
+        self._joint = joint
+        self._names = (joint,)
+        self._max_points = max_points
+        # Where the number of points sits: after the stamp, frame_id "" and the name.
+        self._count_offset = _chunk_layout(joint, 0)[0].compile().size - 4
+        self._shapes: dict[int, tuple[struct.Struct, Callable, tuple, tuple, list]] = {}
+
+    def _shape(self, n_points: int) -> tuple[struct.Struct, Callable, tuple, tuple, list]:
+        layout, stamp, points = _chunk_layout(self._joint, n_points)
+        variable = {*stamp, *(slot for point in points for slot in point)}
+        constants = itemgetter(*(i for i in range(len(layout.args)) if i not in variable))
+        shape = (layout.compile(), constants, constants(layout.args), stamp, points)
+        self._shapes[n_points] = shape
+        return shape
+
+    def read(self, data: bytes) -> SerializedTrajectory | JointTrajectory:
+        """``data`` read as ``trajectory_from_serialized`` reads it."""
+        if len(data) > self._count_offset + 4 and data[:2] == _CDR_LE:
+            (n_points,) = _LENGTH.unpack_from(data, self._count_offset)
+            shape = self._shapes.get(n_points)
+            if shape is None and 0 < n_points <= self._max_points:
+                shape = self._shape(n_points)
+            if shape is not None and len(data) == shape[0].size:
+                layout, constants, expected, (sec, nanosec), points = shape
+                values = layout.unpack(data)
+                if constants(values) == expected:
+                    return SerializedTrajectory(_Header(_Stamp(values[sec], values[nanosec])),
+                                                self._names, tuple(
+                        tuple.__new__(SerializedTrajectoryPoint, (
+                            values[p:p + 1], values[v:v + 1], values[a:a + 1], (),
+                            _Stamp(values[s], values[n])))
+                        for p, v, a, s, n in points))
+        return trajectory_from_serialized(data)
 
 
 def parse_trajectory(msg: JointTrajectory, joint: str, now_ns: int = 0) -> Trajectory:

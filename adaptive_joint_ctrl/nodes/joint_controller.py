@@ -116,6 +116,7 @@ class JointControllerNode(LifecycleNode):
                                            error_keys=ERROR_KEYS)
         self.diagnostics.set_value("lifecycle", "unconfigured")
         self._effort_buffer = conversions.EffortBuffer(self.joint)
+        self._state_reader = conversions.JointStateReader((self.joint,))
         self._state_buffer = conversions.ControllerStateBuffer()
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._clear_interfaces()
@@ -304,7 +305,7 @@ class JointControllerNode(LifecycleNode):
 
     def _on_serialized_state(self, data: bytes) -> None:
         try:
-            msg = conversions.joint_state_from_serialized(data)
+            msg = self._state_reader.read(data)
         except BadInput as error:
             self.diagnostics.bad_input(error.kind, f"joint_state rejected: {error}")
             return

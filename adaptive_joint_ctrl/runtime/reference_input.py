@@ -70,6 +70,7 @@ class ReferenceInput:
         self._now_ns = now_ns
         self._on_change = on_change
         # The stream is taken serialized: a chunk is read without building its message.
+        self._chunk_reader = conversions.ReferenceChunkReader(joint)
         self._stream = subscription(node, topics.reference(joint), self._take_serialized,
                                     raw=True)
         self._command = None if command_topic is None else subscription(
@@ -86,7 +87,7 @@ class ReferenceInput:
 
     def _take_serialized(self, data: bytes) -> None:
         try:
-            msg = conversions.trajectory_from_serialized(data)
+            msg = self._chunk_reader.read(data)
         except BadInput as error:
             self._diagnostics.bad_input(error.kind, f"reference rejected: {error}")
             return

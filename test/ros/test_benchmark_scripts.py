@@ -13,11 +13,9 @@ from pathlib import Path
 import pytest
 from rclpy.node import Node
 
-from adaptive_joint_ctrl.interface import conversions
-
 BENCHMARKS = Path(__file__).resolve().parents[2] / "benchmarks"
 sys.path.insert(0, str(BENCHMARKS))
-from ros_bare_transport import BarePlant  # noqa: E402
+from ros_bare_transport import BarePlant, PlainEffortBuffer  # noqa: E402
 from ros_lockstep_benchmark import alone, bare_limit, composed_lockstep_rounds  # noqa: E402
 
 
@@ -37,7 +35,7 @@ def test_the_bare_plant_steps_on_answers_to_its_current_step_only(context):
     must not count for the next step."""
     plant = BarePlant(Node("bare_plant", context=context), ["shoulder", "elbow"], 1_000_000)
     answered: set[str] = set()
-    buffer = conversions.EffortBuffer("shoulder")
+    buffer = PlainEffortBuffer("shoulder")
 
     def answer(joint: str, step: int) -> None:
         plant.lockstep_effort(joint, buffer.effort(step * 1_000_000, 0.0), answered, 10)

@@ -1,8 +1,9 @@
-"""The per-step message buffers go over the wire as freshly built messages do, and the
-log-bin histogram's quantiles agree with numpy's within its bin width.
+"""The per-step message buffers' CDR reads back, with rclpy's own deserializer, as the
+message the builders make; and the log-bin histogram's quantiles agree with numpy's
+within its bin width.
 
-Messages are compared after a serialization round trip, not as bytes: CDR padding bytes
-are not initialised by the serializer."""
+Messages are compared after deserialization, not as bytes: rclpy's serializer leaves
+CDR padding bytes uninitialised."""
 
 from __future__ import annotations
 
@@ -10,8 +11,10 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 from numpy.testing import assert_allclose
-from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.serialization import deserialize_message
 
 from adaptive_joint_ctrl.core.law import LawOutput
 from adaptive_joint_ctrl.interface import conversions
@@ -20,9 +23,10 @@ from adaptive_joint_ctrl.runtime.diagnostics import LogHistogram
 STAMPS_NS = (0, 999_999_999, 1_000_000_000, 123_456_789_012)
 
 
-def wire(msg):
-    """``msg`` as a subscriber receives it."""
-    return deserialize_message(serialize_message(msg), type(msg))
+def wire(data: bytes, msg_type=conversions.JointState):
+    """The serialized ``data`` as a subscriber receives it."""
+    assert isinstance(data, bytes)  # Publisher.publish sends bytes as they are
+    return deserialize_message(data, msg_type)
 
 
 @pytest.mark.parametrize("stamp_ns", STAMPS_NS)
@@ -37,9 +41,10 @@ def test_joint_state_buffer_serializes_like_a_new_message(stamp_ns):
 
 def test_effort_only_buffer_leaves_the_other_arrays_empty():
     buffer = conversions.JointStateBuffer(("a", "b"), ("effort",))
-    msg = buffer.fill(5, efforts=(1.0, 2.0))
-    assert wire(msg) == conversions.joint_state_msg(5, ("a", "b"), efforts=(1.0, 2.0))
+    msg = wire(buffer.fill(5, efforts=(1.0, 2.0)))
+    assert msg == conversions.joint_state_msg(5, ("a", "b"), efforts=(1.0, 2.0))
     assert len(msg.position) == 0 and len(msg.velocity) == 0
+    assert buffer.message == buffer.fill(5, efforts=(1.0, 2.0))
 
 
 def test_effort_controller_state_and_clock_buffers_match_their_builders():
@@ -52,7 +57,44 @@ def test_effort_controller_state_and_clock_buffers_match_their_builders():
         (conversions.ClockBuffer().clock(1_500_000_000), conversions.clock_msg(1_500_000_000)),
     ]
     for filled, built in pairs:
-        assert wire(filled) == built
+        assert wire(filled, type(built)) == built
+
+
+FINITE = st.floats(allow_nan=False, width=64)
+NAMES = st.lists(st.text(st.characters(exclude_categories=("Cs",), exclude_characters="\x00"),
+                         min_size=1, max_size=12),
+                 min_size=1, max_size=7, unique=True)
+
+
+@given(names=NAMES, stamp_ns=st.integers(0, 2**31 * 10**9 - 1), data=st.data())
+def test_any_joint_state_buffer_reads_back_as_the_builders_message(names, stamp_ns, data):
+    """Any names (non-ASCII included, so the strings' padding varies), stamps and field
+    subsets: the CDR layout's alignment is computed, not hand-written."""
+    fields = tuple(f for f in conversions.JOINT_STATE_ARRAYS if data.draw(st.booleans()))
+    values = {f: data.draw(st.lists(FINITE, min_size=len(names), max_size=len(names)))
+              for f in fields}
+    buffer = conversions.JointStateBuffer(names, fields)
+    filled = buffer.fill(stamp_ns, values.get("position", ()), values.get("velocity", ()),
+                         values.get("effort", ()))
+    assert wire(filled) == conversions.joint_state_msg(
+        stamp_ns, names, values.get("position", ()), values.get("velocity", ()),
+        values.get("effort", ()))
+
+
+@given(n_points=st.integers(1, 30), stamp_ns=st.integers(0, 10**12), data=st.data())
+def test_any_reference_chunk_reads_back_as_reference_msg(n_points, stamp_ns, data):
+    from adaptive_joint_ctrl.core.reference import ReferenceSample
+
+    times = [stamp_ns + k * 1_000_000 for k in range(n_points)]
+    samples = [ReferenceSample(*data.draw(st.tuples(FINITE, FINITE, FINITE)))
+               for _ in range(n_points)]
+    buffer = conversions.ReferenceChunkBuffer("shoulder", n_points)
+    assert wire(buffer.fill(stamp_ns, times, samples), conversions.JointTrajectory) == \
+        conversions.reference_msg("shoulder", stamp_ns, times, samples)
+    # Another number of points: the message the builder makes.
+    assert buffer.fill(stamp_ns, times + [times[-1] + 1], samples + samples[:1]) == \
+        conversions.reference_msg("shoulder", stamp_ns, times + [times[-1] + 1],
+                                  samples + samples[:1])
 
 
 def test_buffer_refuses_a_wrong_length_and_an_unknown_field():
@@ -61,6 +103,8 @@ def test_buffer_refuses_a_wrong_length_and_an_unknown_field():
         buffer.fill(0, (1.0,), (1.0, 2.0), (1.0, 2.0))
     with pytest.raises(ValueError, match="no array fields"):
         conversions.JointStateBuffer(("a",), ("acceleration",))
+    with pytest.raises(ValueError, match="NUL"):
+        conversions.JointStateBuffer(("a\x00b",))
 
 
 def test_histogram_quantiles_within_the_bin_width_of_numpy():

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.testing import assert_allclose
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 
 from adaptive_joint_ctrl.core.scenario import load_scenario
 from adaptive_joint_ctrl.core.simulation import simulate
@@ -76,8 +77,11 @@ class _PublishLog:
         self.topic_name = topic
         self._log = log
 
-    def publish(self, msg) -> None:
-        stamp = msg.clock if hasattr(msg, "clock") else msg.header.stamp
+    def publish(self, data: bytes) -> None:
+        if self.topic_name == "/clock":
+            stamp = deserialize_message(data, conversions.Clock).clock
+        else:
+            stamp = deserialize_message(data, conversions.JointState).header.stamp
         self._log.append((self.topic_name, conversions.time_to_ns(stamp)))
 
     def get_subscription_count(self) -> int:

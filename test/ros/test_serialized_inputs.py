@@ -78,15 +78,53 @@ def test_the_parsers_give_the_same_sample_or_the_same_refusal(name, position, ve
         assert a == b or (str(a) == str(b)), (parse.__name__, a, b)
 
 
+READERS = {"state": conversions.JointStateReader(("shoulder",)),
+           "effort": conversions.JointStateReader(("shoulder",), ("effort",))}
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.sampled_from(sorted(READERS)), st.integers(-2**31, 2**31 - 1),
+       st.integers(0, 2**32 - 1), st.sampled_from(["", "f"]),
+       st.sampled_from([["shoulder"], ["elbow"], ["shoulde"], [], ["shoulder", "elbow"]]),
+       st.lists(floats, max_size=2), st.lists(floats, max_size=2), st.lists(floats, max_size=2))
+def test_a_shape_reader_gives_what_the_general_reader_gives(reader, sec, nanosec, frame_id,
+                                                            name, position, velocity, effort):
+    """The one-unpack reader of one shape, on samples of that shape (rclpy's own
+    serializer's, padding uninitialised) and of every nearby other: the same fields and
+    the same parsers' verdicts as ``joint_state_from_serialized``, the independent answer
+    above."""
+    data = serialize_message(joint_state(sec, nanosec, frame_id, name, position, velocity,
+                                         effort))
+    ours, general = READERS[reader].read(data), conversions.joint_state_from_serialized(data)
+    assert_same_stamp(ours.header.stamp, general.header.stamp)
+    assert list(ours.name) == list(general.name)
+    for field in ("position", "velocity", "effort"):
+        assert same_floats(getattr(ours, field), getattr(general, field)), field
+    for parse in (conversions.parse_single_joint_state, conversions.parse_effort):
+        a, b = verdict(parse, ours, "shoulder"), verdict(parse, general, "shoulder")
+        assert a == b or (str(a) == str(b)), (parse.__name__, a, b)
+
+
+def test_a_shape_reader_takes_its_own_shape_in_one_unpack_and_refuses_garbage(monkeypatch):
+    state = conversions.JointStateBuffer(("shoulder",)).fill(7, (0.5,), (-0.25,), (1.0,))
+    expected = conversions.joint_state_from_serialized(state)
+    with monkeypatch.context() as patched:  # the fast path, not the fallback
+        patched.setattr(conversions, "joint_state_from_serialized", None)
+        assert READERS["state"].read(state) == expected
+    with pytest.raises(BadInput) as refused:
+        READERS["state"].read(b"\x00\x01\x00\x00" + b"\xff" * (len(state) - 4))
+    assert refused.value.kind == conversions.MALFORMED
+
+
 def test_the_buffers_messages_read_back():
     state = conversions.JointStateBuffer(("shoulder",)).fill(3_000_001, (0.5,), (-0.25,),
                                                              (7.0,))
     sample = conversions.parse_single_joint_state(
-        conversions.joint_state_from_serialized(serialize_message(state)), "shoulder")
+        conversions.joint_state_from_serialized(state), "shoulder")
     assert sample == (3_000_001, 0.5, -0.25)
     effort = conversions.EffortBuffer("elbow").effort(4_000_000, -1.5)
     assert conversions.parse_effort(conversions.joint_state_from_serialized(
-        serialize_message(effort)), "elbow") == (4_000_000, -1.5)
+        effort), "elbow") == (4_000_000, -1.5)
 
 
 @pytest.mark.parametrize("cut", [5, 12, 20, 40, 83])
@@ -134,12 +172,47 @@ def test_a_reference_chunk_parses_to_the_same_trajectory():
     times = [k * 1_000_000 for k in range(20)]
     chunk = conversions.ReferenceChunkBuffer("shoulder", 20).fill(
         0, times, [source.sample(t / 1e9) for t in times])
-    data = serialize_message(chunk)
-    ours = conversions.parse_trajectory(conversions.trajectory_from_serialized(data),
-                                        "shoulder", 5)
+    data = chunk
+    ours = conversions.parse_trajectory(conversions.ReferenceChunkReader("shoulder").read(
+        data), "shoulder", 5)
     theirs = conversions.parse_trajectory(deserialize_message(data, JointTrajectory),
                                           "shoulder", 5)
     assert ours.points == theirs.points
+
+
+one = st.lists(floats, min_size=1, max_size=1)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(0, 10**9 - 1), st.sampled_from(["", "x"]),
+       st.sampled_from([["shoulder"], ["elbow"], ["shoulder", "elbow"]]),
+       st.lists(st.tuples(one, st.one_of(one, arrays), one, st.sampled_from([[], [1.0]]),
+                          st.integers(0, 2**31 - 1), st.integers(0, 10**9 - 1)),
+                min_size=0, max_size=25))
+def test_the_chunk_reader_gives_what_the_general_reader_gives(sec, nanosec, frame_id,
+                                                              joint_names, point_values):
+    """The one-unpack chunk reader against ``trajectory_from_serialized`` on chunks of
+    its shape and of nearby others (a second name, an effort, a missing velocity): the
+    same trajectory, or the same refusal, from ``parse_trajectory``."""
+    msg = JointTrajectory()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+    msg.header.frame_id, msg.joint_names = frame_id, joint_names
+    for positions, velocities, accelerations, effort, p_sec, p_nanosec in point_values:
+        point = JointTrajectoryPoint(positions=positions, velocities=velocities,
+                                     accelerations=accelerations, effort=effort)
+        point.time_from_start.sec, point.time_from_start.nanosec = p_sec, p_nanosec
+        msg.points.append(point)
+    data = serialize_message(msg)
+    ours = conversions.ReferenceChunkReader("shoulder").read(data)
+    general = conversions.trajectory_from_serialized(data)
+    assert ours == general or repr(ours) == repr(general)  # NaN != NaN
+
+    def parsed(trajectory):
+        try:
+            return repr(conversions.parse_trajectory(trajectory, "shoulder", 5).points)
+        except BadInput as error:
+            return error.kind, str(error)
+    assert parsed(ours) == parsed(general)
 
 
 def test_a_truncated_chunk_is_refused_as_malformed():
