@@ -208,39 +208,40 @@ class JointStateBuffer:
 
     def __init__(self, names: Sequence[str],
                  fields: tuple[str, ...] = JOINT_STATE_ARRAYS) -> None:
-        layout, self._stamp_slots, arrays = _joint_state_layout(names, fields)
-        # (argument index in fill, field, its slots) of the carried fields.
-        self._targets = tuple((index, field, slots) for index, (field, slots) in
-                              enumerate(zip(JOINT_STATE_ARRAYS, arrays)) if field in fields)
-        self._args = layout.args
-        self._struct = layout.compile()
-        self._data = self._struct.pack(*self._args)
+        layout, stamp, arrays = _joint_state_layout(names, fields)
+        self._lengths = tuple(len(slots) for slots in arrays)
+        # The constants before, between and after the stamp and the three arrays, whose
+        # values are consecutive: fill passes all of them to one pack, with no loop.
+        constants, cursor = [], 0
+        for group in (stamp, *arrays):
+            constants.append(tuple(layout.args[cursor:group[0]]) if group else ())
+            cursor = group[-1] + 1 if group else cursor
+        constants.append(tuple(layout.args[cursor:]))
+        self._constants = tuple(constants)
+        self._pack = layout.compile().pack
+        self._data = self._pack(*layout.args)
 
     def fill(self, stamp_ns: int, positions: Sequence[float] = (),
              velocities: Sequence[float] = (), efforts: Sequence[float] = ()) -> bytes:
         """The serialized message stamped ``stamp_ns`` with the given arrays (rad, rad/s,
-        N m); an array of a field the buffer carries must have one value per name."""
-        args = self._args
-        sec_slot, nanosec_slot = self._stamp_slots
-        args[sec_slot], args[nanosec_slot] = divmod(stamp_ns, NS_PER_S)
-        given = (positions, velocities, efforts)
-        for index, field, slots in self._targets:
-            _write_slots(args, slots, given[index], field)
-        self._data = self._struct.pack(*args)
+        N m): one value per name for a field the buffer carries, none for the others."""
+        if (len(positions), len(velocities), len(efforts)) != self._lengths:
+            self._refuse((positions, velocities, efforts))
+        before, after_stamp, after_position, after_velocity, after_effort = self._constants
+        self._data = self._pack(*before, *divmod(stamp_ns, NS_PER_S), *after_stamp,
+                                *positions, *after_position, *velocities, *after_velocity,
+                                *efforts, *after_effort)
         return self._data
+
+    def _refuse(self, given: tuple[Sequence[float], ...]) -> None:
+        for field, values, length in zip(JOINT_STATE_ARRAYS, given, self._lengths):
+            if len(values) != length:
+                raise ValueError(f"{field} needs {length} values, got {len(values)}")
 
     @property
     def message(self) -> bytes:
         """The message as last filled, to publish again unchanged (a repeated answer)."""
         return self._data
-
-
-def _write_slots(args: list[Any], slots: Sequence[int], values: Sequence[float],
-                 field: str) -> None:
-    if len(values) != len(slots):
-        raise ValueError(f"{field} needs {len(slots)} values, got {len(values)}")
-    for slot, value in zip(slots, values):
-        args[slot] = value
 
 
 class EffortBuffer(JointStateBuffer):

@@ -103,6 +103,8 @@ def test_buffer_refuses_a_wrong_length_and_an_unknown_field():
         buffer.fill(0, (1.0,), (1.0, 2.0), (1.0, 2.0))
     with pytest.raises(ValueError, match="no array fields"):
         conversions.JointStateBuffer(("a",), ("acceleration",))
+    with pytest.raises(ValueError, match="position needs 0 values, got 1"):
+        conversions.JointStateBuffer(("a",), ("effort",)).fill(0, (1.0,), efforts=(1.0,))
     with pytest.raises(ValueError, match="NUL"):
         conversions.JointStateBuffer(("a\x00b",))
 
