@@ -290,28 +290,33 @@ def composed_lockstep_rounds(rounds: int, n_steps: int, joints: list[str],
 
 def composed_realtime_runs(scenario: str, runs: int, seconds: float, joints: list[str],
                            priorities: list[int]) -> None:
-    """``runs`` interleaved pairs at 1 kHz: ``arm_container`` realtime and the in-process
-    bare transport on the same timer; the median miss rate of each."""
+    """``runs`` interleaved rounds at 1 kHz, the order rotated every round:
+    ``arm_container`` realtime, and the in-process bare transport on the same timer with
+    plain rclpy messages and with the nodes' serialized wire; the median miss rate of
+    each."""
     n_ticks = int(round(seconds * 1000))
+    labels = {"composed": "arm_container", "bare": "in-process bare transport",
+              "serialized": "in-process bare transport, serialized"}
+    order = tuple(labels)
     for priority in priorities:
         policy = f"SCHED_FIFO {priority}" if priority else "default scheduler"
-        rates: dict[str, list[float]] = {"composed": [], "bare": []}
+        rates: dict[str, list[float]] = {kind: [] for kind in labels}
         for run in range(runs):
-            for kind in (("bare", "composed") if run % 2 == 0 else ("composed", "bare")):
-                figures = (bare_limit(n_ticks, joints, 0.001, priority, composed=True)
-                           if kind == "bare" else
-                           alone(scenario, seconds, "realtime", 0.001,
-                                 realtime_priority=priority, composed=True))
+            for kind in order[run % 3:] + order[:run % 3]:
+                figures = (alone(scenario, seconds, "realtime", 0.001,
+                                 realtime_priority=priority, composed=True)
+                           if kind == "composed" else
+                           bare_limit(n_ticks, joints, 0.001, priority, composed=True,
+                                      serialized=kind == "serialized"))
                 rates[kind].append(figures["deadline_miss_rate"])
-                label = "arm_container" if kind == "composed" else "in-process bare transport"
-                print(realtime_row(f"composed realtime 1 kHz {scenario} run {run + 1}, {label}"
-                                   f", {policy}", figures), flush=True)
-        composed, bare = (statistics.median(rates[k]) for k in ("composed", "bare"))
+                print(realtime_row(f"composed realtime 1 kHz {scenario} run {run + 1}, "
+                                   f"{labels[kind]}, {policy}", figures), flush=True)
+        composed, bare, floor = (statistics.median(rates[k]) for k in labels)
         print(f"composed realtime 1 kHz {scenario}, {policy}: median deadline-miss rate "
               f"{composed:.4f} over {runs} runs of {seconds:g} s (target <= 0.01); in-process "
               f"bare transport {bare:.4f}; " + (f"{composed / bare:.2f}x the bare's (target "
-                                                 "<= 2x)" if bare else "the bare missed none"),
-              flush=True)
+                                                 "<= 2x)" if bare else "the bare missed none")
+              + f"; serialized bare transport {floor:.4f}", flush=True)
 
 
 def offline_split(scenario_name: str, n_steps: int) -> tuple[float, float]:

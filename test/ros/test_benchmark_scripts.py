@@ -50,11 +50,20 @@ def test_the_bare_plant_steps_on_answers_to_its_current_step_only(context):
     assert plant.step == 1 and answered == {"elbow"}
 
 
+@pytest.mark.parametrize("serialized", [False, True])
 @pytest.mark.parametrize("composed", [False, True])
-def test_the_bare_transport_runs_and_prints_its_figures(composed, domain_id):
-    figures = bare_limit(200, ["shoulder", "elbow"], composed=composed)
+def test_the_bare_transport_runs_and_prints_its_figures(composed, serialized, domain_id):
+    figures = bare_limit(200, ["shoulder", "elbow"], composed=composed, serialized=serialized)
     assert figures["steps_per_wall_s"] > 0.0
     assert {"process_cpu_us_per_step", "state_resends"} <= set(figures)
+
+
+@pytest.mark.parametrize("serialized", [False, True])
+def test_the_realtime_bare_transport_counts_its_misses(serialized, domain_id):
+    figures = bare_limit(200, ["shoulder", "elbow"], 0.001, composed=True,
+                         serialized=serialized)
+    assert 0.0 <= figures["deadline_miss_rate"] <= 1.0
+    assert figures["latency_us_p50"] > 0.0
 
 
 def test_the_composed_benchmark_prints_its_closing_line(domain_id):
