@@ -8,7 +8,8 @@ to 40 % between two runs a minute apart; this one leaves out the deliveries and 
 wake-ups, which both sides share, and times the rest. It calls each node's subscription
 callbacks directly, as its executor would, with what the transport would have
 delivered (serialized, untimed, for the nodes' per-step inputs, which they take so; the
-bare nodes' messages, whose deserializing is then left out of their figure):
+bare nodes' messages, whose deserializing is then left out of their figure), against the
+bare nodes with plain rclpy messages and with the nodes' serialized wire:
 
 - the plant: ``plant_sim`` on ``sim4_all`` against ``ros_bare_transport.BarePlant``,
   one step = every joint's effort, then the next state and the step's records
@@ -38,7 +39,14 @@ from rclpy.node import Node
 from rclpy.serialization import serialize_message
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from ros_bare_transport import BareController, BarePlant, PlainEffortBuffer, PlainJointStateBuffer  # noqa: E402
+from ros_bare_transport import (  # noqa: E402
+    BareController,
+    BarePlant,
+    PlainEffortBuffer,
+    PlainJointStateBuffer,
+    PlainWire,
+    SerializedWire,
+)
 
 from adaptive_joint_ctrl.core.reference import CycloidReference  # noqa: E402
 from adaptive_joint_ctrl.core.scenario import load_scenario  # noqa: E402
@@ -73,8 +81,8 @@ def node_params(name: str) -> dict:
 
 
 def plant_steps(context: Context, n_total: int
-                ) -> tuple[Callable[[int], None], Callable[[int], None]]:
-    """(node step, bare step): both joints' efforts for the awaited stamp."""
+                ) -> tuple[Callable[[int], None], dict[str, Callable[[int], None]]]:
+    """(node step, bare steps by wire): both joints' efforts for the awaited stamp."""
     from plant_sim.plant_sim_node import PlantSimNode
 
     plant = PlantSimNode(PLANT_NODE, context=context,
@@ -84,26 +92,30 @@ def plant_steps(context: Context, n_total: int
     # Serialized before the timing, as the transport delivers them to the plant.
     serialized = [[conversions.EffortBuffer(j).effort(k * plant.period_ns, 1.0)
                    for j in plant.joint_names] for k in range(n_total)]
-    buffers = [PlainEffortBuffer(j) for j in plant.joint_names]
 
     def node_step(k: int) -> None:
         for joint, data in zip(plant.joint_names, serialized[k]):
             plant._on_serialized_effort(joint, data)
 
-    bare = BarePlant(Node("bare_plant", context=context), list(plant.joint_names), 1_000_000)
-    answered: set[str] = set()
+    def bare_step(wire: type, effort_buffer: type) -> Callable[[int], None]:
+        bare = BarePlant(Node(f"bare_plant_{wire.__name__.lower()}", context=context),
+                         list(plant.joint_names), 1_000_000, wire=wire)
+        buffers = [effort_buffer(j) for j in plant.joint_names]
+        answered: set[str] = set()
 
-    def bare_step(_k: int) -> None:
-        stamp = bare.step * bare.period_ns
-        for joint, buffer in zip(plant.joint_names, buffers):
-            bare.lockstep_effort(joint, buffer.effort(stamp, 1.0), answered, sys.maxsize)
+        def step(_k: int) -> None:
+            stamp = bare.step * bare.period_ns
+            for joint, buffer in zip(plant.joint_names, buffers):
+                bare.lockstep_effort(joint, buffer.effort(stamp, 1.0), answered, sys.maxsize)
+        return step
 
-    return node_step, bare_step
+    return node_step, {"plain": bare_step(PlainWire, PlainEffortBuffer),
+                       "serialized": bare_step(SerializedWire, conversions.EffortBuffer)}
 
 
 def controller_steps(context: Context, n_total: int
-                     ) -> tuple[Callable[[int], None], Callable[[int], None]]:
-    """(node step, bare step): the shoulder's controller answering the state at step k,
+                     ) -> tuple[Callable[[int], None], dict[str, Callable[[int], None]]]:
+    """(node step, bare steps by wire): the shoulder's controller answering the state at step k,
     with its reference horizon held and a reader of its effort matched."""
     from adaptive_joint_ctrl.nodes.joint_controller import JointControllerNode
 
@@ -129,14 +141,22 @@ def controller_steps(context: Context, n_total: int
     for each in (reader, node):
         executor.remove_node(each)  # no events queue up while the steps are timed
     state = PlainJointStateBuffer(("shoulder",))
+    state_cdr = conversions.JointStateBuffer(("shoulder",))
 
     def message(k: int) -> JointState:
         return state.fill(k * 1_000_000, (-1.57 + 1e-6 * k,), (0.01,), (0.0,))
 
-    bare = BareController(Node("bare_controller", context=context), "shoulder")
+    def message_cdr(k: int) -> bytes:
+        return state_cdr.fill(k * 1_000_000, (-1.57 + 1e-6 * k,), (0.01,), (0.0,))
+
+    bare = BareController(Node("bare_controller", context=context), "shoulder",
+                          wire=PlainWire)
+    bare_cdr = BareController(Node("bare_controller_cdr", context=context), "shoulder",
+                              wire=SerializedWire)
     serialized = [serialize_message(message(k)) for k in range(n_total)]
     return (lambda k: node._on_serialized_state(serialized[k]),
-            lambda k: bare.on_state(message(k)))
+            {"plain": lambda k: bare.on_state(message(k)),
+             "serialized": lambda k: bare_cdr.on_state(message_cdr(k))})
 
 
 def main() -> None:
@@ -152,17 +172,16 @@ def main() -> None:
     context = Context()
     rclpy.init(context=context)
     try:
-        node_step, bare_step = plant_steps(context, args.steps * (args.repeats + 1))
-        node_us = best_us_per_step(node_step, args.steps, args.repeats)
-        bare_us = best_us_per_step(bare_step, args.steps, args.repeats)
-        print(f"plant step, hot: plant_sim {node_us:.1f} us, bare transport {bare_us:.1f} "
-              f"us; the node adds {node_us - bare_us:.1f} us per step", flush=True)
-        node_step, bare_step = controller_steps(context, args.steps * (args.repeats + 1))
-        bare_us = best_us_per_step(bare_step, args.steps, args.repeats)
-        node_us = best_us_per_step(node_step, args.steps, args.repeats)
-        print(f"controller step, hot: joint_controller {node_us:.1f} us, bare transport "
-              f"{bare_us:.1f} us; the node adds {node_us - bare_us:.1f} us per step",
-              flush=True)
+        for label, steps in (("plant step, hot: plant_sim", plant_steps),
+                             ("controller step, hot: joint_controller", controller_steps)):
+            node_step, bare_steps = steps(context, args.steps * (args.repeats + 1))
+            node_us = best_us_per_step(node_step, args.steps, args.repeats)
+            bare_us = {wire: best_us_per_step(step, args.steps, args.repeats)
+                       for wire, step in bare_steps.items()}
+            print(f"{label} {node_us:.1f} us, bare transport {bare_us['plain']:.1f} us, "
+                  f"serialized {bare_us['serialized']:.1f} us; the node adds "
+                  f"{node_us - bare_us['plain']:.1f} us per step "
+                  f"({node_us - bare_us['serialized']:.1f} over the serialized)", flush=True)
     finally:
         rclpy.try_shutdown(context=context)
 

@@ -1,10 +1,12 @@
 """What the rolling reference horizon costs, per chunk and per point, outside ROS traffic.
 
-The generator's side: sampling the cycloid at a chunk's control instants and building the
-``JointTrajectory`` (``reference_generator._publish_chunk`` without the publish). The
-controller's side: deserializing the chunk as rclpy does for a subscription, parsing it
+The generator's side: sampling the cycloid at a chunk's control instants and writing the
+chunk's CDR (``reference_generator._publish_chunk`` without the publish), beside building
+the message object as a plain rclpy node would. The controller's side: reading the chunk
+from its bytes (``conversions.ReferenceChunkReader``), parsing it
 (``conversions.parse_trajectory``), and extending the held trajectory with it and pruning
-what was passed (``ReferenceInput.take``'s stream path). Prints the best of ``--repeats``
+what was passed (``ReferenceInput.take``'s stream path), beside deserializing it as rclpy
+does for a plain subscription. Prints the best of ``--repeats``
 runs of ``--chunks`` chunks; run ``--chunk-points`` 20 (the default chunk) and, for the
 scale, 1000 (the whole-run message of a 1 s reference before the rolling horizon)::
 
@@ -50,29 +52,43 @@ def main() -> None:
     source = CycloidReference(-1.0, 0.0, 1.0)
     n, size = args.chunks, args.chunk_points
     data = [serialize_message(chunk_message(source, i * size, size)) for i in range(n)]
+    buffer = conversions.ReferenceChunkBuffer("shoulder", size)
 
     def generate() -> None:
         for i in range(n):
+            steps = range(i * size, (i + 1) * size)
+            times = [k * PERIOD_NS for k in steps]
+            buffer.fill(times[0], times, [source.sample(k * 1e-3) for k in steps])
+
+    def build_messages() -> None:
+        for i in range(n):
             chunk_message(source, i * size, size)
+
+    reader = conversions.ReferenceChunkReader("shoulder", max_points=size)
 
     def take() -> None:
         held = None
         for i, raw in enumerate(data):
-            new = conversions.parse_trajectory(deserialize_message(raw, JointTrajectory),
-                                               "shoulder")
+            new = conversions.parse_trajectory(reader.read(raw), "shoulder")
             if held is None:
                 held = new
             else:
                 held.extend(new)
                 held.prune(i * size * PERIOD_NS)
 
+    def read_only() -> None:
+        for raw in data:
+            reader.read(raw)
+
     def deserialize_only() -> None:
         for raw in data:
             deserialize_message(raw, JointTrajectory)
 
-    for label, run in (("generator: sample and build", generate),
-                       ("controller: deserialize", deserialize_only),
-                       ("controller: deserialize, parse, extend, prune", take)):
+    for label, run in (("generator: sample and write the CDR", generate),
+                       ("generator, plain rclpy: sample and build the message", build_messages),
+                       ("controller: read the CDR", read_only),
+                       ("controller: read, parse, extend, prune", take),
+                       ("controller, plain rclpy: deserialize", deserialize_only)):
         total = best_us(run, args.repeats)
         print(f"{label}: {total / n:.0f} us per chunk of {size} points, "
               f"{total / (n * size):.1f} us per point")

@@ -212,10 +212,12 @@ WIRE: type[PlainWire] | type[SerializedWire] = PlainWire
 
 
 class BarePlant:
-    """The plant's publishers and buffers, filled the way plant_sim fills them."""
+    """The plant's publishers and buffers, filled the way plant_sim fills them, on
+    ``wire`` (default: the process's, ``WIRE``)."""
 
     def __init__(self, node: Node, joints: list[str], period_ns: int,
-                 record_depth: int = TELEMETRY_DEPTH) -> None:
+                 record_depth: int = TELEMETRY_DEPTH, wire: type | None = None) -> None:
+        self.wire = wire or WIRE
         self.joints = joints
         self.period_ns = period_ns
         self.step = 0
@@ -225,11 +227,11 @@ class BarePlant:
         self._clock = publisher(node, topics.CLOCK, record_depth)
         self._applied = publisher(node, topics.APPLIED_EFFORT, record_depth)
         self._disturbance = publisher(node, topics.DISTURBANCE, record_depth)
-        self._joint_buffers = [WIRE.joint_state_buffer((j,)) for j in joints]
-        self._states_buffer = WIRE.joint_state_buffer(joints)
-        self._applied_buffer = WIRE.joint_state_buffer(joints, ("effort",))
-        self._disturbance_buffer = WIRE.joint_state_buffer(joints, ("effort",))
-        self._clock_buffer = WIRE.clock_buffer()
+        self._joint_buffers = [self.wire.joint_state_buffer((j,)) for j in joints]
+        self._states_buffer = self.wire.joint_state_buffer(joints)
+        self._applied_buffer = self.wire.joint_state_buffer(joints, ("effort",))
+        self._disturbance_buffer = self.wire.joint_state_buffer(joints, ("effort",))
+        self._clock_buffer = self.wire.clock_buffer()
 
     def publish_inputs(self) -> None:
         """The controllers' inputs and the clock: what the loop waits on."""
@@ -261,7 +263,7 @@ class BarePlant:
         as plant_sim publishes them. An answer to another step (a repeated answer to a
         resent state) is ignored, as plant_sim ignores it."""
         stamp = self.step * self.period_ns
-        if WIRE.stamp_ns(msg) != stamp:
+        if self.wire.stamp_ns(msg) != stamp:
             return
         answered.add(joint)
         if len(answered) < len(self.joints):
@@ -274,18 +276,21 @@ class BarePlant:
 
 
 class BareController:
-    """A controller's publishers and buffers, answering each state at once."""
+    """A controller's publishers and buffers, answering each state at once, on ``wire``
+    (default: the process's, ``WIRE``)."""
 
-    def __init__(self, node: Node, joint: str, record_depth: int = TELEMETRY_DEPTH) -> None:
+    def __init__(self, node: Node, joint: str, record_depth: int = TELEMETRY_DEPTH,
+                 wire: type | None = None) -> None:
+        self.wire = wire or WIRE
         self._effort = publisher(node, topics.effort(joint))
         self._state = publisher(node, topics.CONTROLLER_STATE, record_depth,
                                 name=topics.controller_state_name(joint).lstrip("/"))
         self._out = LawOutput(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False)
-        self._effort_buffer = WIRE.effort_buffer(joint)
-        self._state_buffer = WIRE.controller_state_buffer()
+        self._effort_buffer = self.wire.effort_buffer(joint)
+        self._state_buffer = self.wire.controller_state_buffer()
 
     def on_state(self, msg: JointState) -> None:
-        stamp = WIRE.stamp_ns(msg)
+        stamp = self.wire.stamp_ns(msg)
         self._effort.publish(self._effort_buffer.effort(stamp, 0.0))
         self._state.publish(self._state_buffer.state(stamp, 0.0, 0.0, self._out))
 

@@ -341,27 +341,36 @@ def offline_split(scenario_name: str, n_steps: int) -> tuple[float, float]:
 
 def joint_scaling(n_steps: int) -> None:
     """Throughput and CPU per step against the number of joints, a process per node and
-    composed, each beside the bare transport with as many controllers; and the split of a
-    composed step's CPU."""
+    composed, each beside the bare transport with as many controllers (plain and
+    serialized); and the split of a composed step's CPU, its messages being the
+    serialized in-process bare transport's (the nodes' own wire)."""
     for name in ("sim4_all", "puma6_all"):
         joints = list(load_scenario(name).joint_names)
         bare = bare_limit(n_steps, joints)
+        bare_cdr = bare_limit(n_steps, joints, serialized=True)
         processes = alone(name, n_steps / 1000.0)
         bare_one = bare_limit(n_steps, joints, composed=True)
+        bare_one_cdr = bare_limit(n_steps, joints, composed=True, serialized=True)
         composed = alone(name, n_steps / 1000.0, composed=True)
         dynamics, laws = offline_split(name, n_steps)
-        cpu, messages = composed["process_cpu_us_per_step"], bare_one["process_cpu_us_per_step"]
-        ratio = processes["steps_per_wall_s"] / bare["steps_per_wall_s"]
-        ratio_one = composed["steps_per_wall_s"] / bare_one["steps_per_wall_s"]
+        cpu = composed["process_cpu_us_per_step"]
+        messages = bare_one_cdr["process_cpu_us_per_step"]
+        rate = {label: figures["steps_per_wall_s"] for label, figures in (
+            ("processes", processes), ("bare", bare), ("bare_cdr", bare_cdr),
+            ("composed", composed), ("bare_one", bare_one), ("bare_one_cdr", bare_one_cdr))}
         print(f"{len(joints)} joints ({name}): a process per node "
-              f"{processes['steps_per_wall_s']:.0f} steps/s (plant process "
+              f"{rate['processes']:.0f} steps/s (plant process "
               f"{processes['process_cpu_us_per_step']:.0f} us of CPU per step), bare "
-              f"transport {bare['steps_per_wall_s']:.0f} (bare plant "
-              f"{bare['process_cpu_us_per_step']:.0f} us), ratio {ratio:.2f}; composed "
-              f"{composed['steps_per_wall_s']:.0f} steps/s, in-process bare "
-              f"{bare_one['steps_per_wall_s']:.0f}, ratio {ratio_one:.2f}", flush=True)
+              f"transport {rate['bare']:.0f} (bare plant "
+              f"{bare['process_cpu_us_per_step']:.0f} us), ratio "
+              f"{rate['processes'] / rate['bare']:.2f}, serialized {rate['bare_cdr']:.0f}, "
+              f"ratio {rate['processes'] / rate['bare_cdr']:.2f}; composed "
+              f"{rate['composed']:.0f} steps/s, in-process bare {rate['bare_one']:.0f}, ratio "
+              f"{rate['composed'] / rate['bare_one']:.2f}, serialized "
+              f"{rate['bare_one_cdr']:.0f}, ratio {rate['composed'] / rate['bare_one_cdr']:.2f}",
+              flush=True)
         print(f"{len(joints)} joints, where a composed step's {cpu:.0f} us of CPU go: messages "
-              f"(the in-process bare transport) {messages:.0f} us, plant dynamics "
+              f"(the serialized in-process bare transport) {messages:.0f} us, plant dynamics "
               f"{dynamics:.0f} us and laws {laws:.0f} us (offline, hot), the nodes' other "
               f"work and cold caches {cpu - messages - dynamics - laws:.0f} us", flush=True)
 
