@@ -139,6 +139,8 @@ class ComputedTorqueControllerNode(LifecycleNode):
         depth = self._cfg["record_depth"]
         self._state_pubs = {j: publisher(self, topics.computed_torque_state(j), depth)
                             for j in self.joint_names}
+        self._effort_buffers = {j: conversions.EffortBuffer(j) for j in self.joint_names}
+        self._state_buffers = {j: conversions.ControllerStateBuffer() for j in self.joint_names}
         states = subscription(self, topics.JOINT_STATES, self._on_states, topics.CONTROL_INPUT)
         lead_ns = int(round(self._cfg["max_stamp_lead"] * 1e9)) + self._period_ns
         self._plant_clock = PlantClock(self, lead_ns)
@@ -259,8 +261,8 @@ class ComputedTorqueControllerNode(LifecycleNode):
         for j, joint in enumerate(self.joint_names):
             out = outputs[j]
             self._effort_pubs[joint].publish(
-                conversions.effort_msg(state.stamp_ns, joint, out.effort))
-            self._state_pubs[joint].publish(conversions.controller_state_msg(
+                self._effort_buffers[joint].effort(state.stamp_ns, out.effort))
+            self._state_pubs[joint].publish(self._state_buffers[joint].state(
                 state.stamp_ns, refs[j].position - state.positions[j],
                 refs[j].velocity - state.velocities[j], out))
             if out.saturated:
