@@ -2,9 +2,12 @@
 
 Only this module reads or writes message fields. Every ``parse_*`` function validates
 what it reads and raises ``BadInput`` (with a counter key) instead of letting a NaN, a
-wrong name or a malformed array through; every ``*_msg`` function builds a message, and
-the ``*Buffer`` classes refill one message per publisher for the per-step topics.
-Time on the wire is integer nanoseconds (``builtin_interfaces/Time``).
+wrong name or a malformed array through; every ``*_msg`` function builds a message.
+The per-step topics skip rclpy's message objects: the ``*Buffer`` classes write a
+publisher's samples as CDR bytes in one ``struct.pack``, and the ``*Reader`` classes
+(with ``*_from_serialized`` for any other shape) read a raw subscription's bytes into
+tuples the parsers take as they take messages. Time on the wire is integer nanoseconds
+(``builtin_interfaces/Time``).
 """
 
 from __future__ import annotations
