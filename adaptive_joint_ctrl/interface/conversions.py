@@ -691,12 +691,17 @@ class ReferenceChunkReader:
     """Reads a serialized reference chunk of ``joint`` (the shape ``ReferenceChunkBuffer``
     writes, of any number of points up to ``max_points``) in one ``struct.unpack``; any
     other sample goes through ``trajectory_from_serialized``, as ``JointStateReader``.
+
+    The layout of each number of points is compiled when first seen, for the first
+    ``max_shapes`` numbers only: a stream has a few (its chunk, and shorter first and last
+    ones), and a writer of every length must not grow the cache without bound.
     """
 
-    def __init__(self, joint: str, max_points: int = 1000) -> None:
+    def __init__(self, joint: str, max_points: int = 1000, max_shapes: int = 8) -> None:
         self._joint = joint
         self._names = (joint,)
         self._max_points = max_points
+        self._max_shapes = max_shapes
         # Where the number of points sits: after the stamp, frame_id "" and the name.
         self._count_offset = _chunk_layout(joint, 0)[0].compile().size - 4
         self._shapes: dict[int, tuple[struct.Struct, Callable, tuple, tuple, list]] = {}
@@ -714,7 +719,8 @@ class ReferenceChunkReader:
         if len(data) > self._count_offset + 4 and data[:2] == _CDR_LE:
             (n_points,) = _LENGTH.unpack_from(data, self._count_offset)
             shape = self._shapes.get(n_points)
-            if shape is None and 0 < n_points <= self._max_points:
+            if (shape is None and 0 < n_points <= self._max_points
+                    and len(self._shapes) < self._max_shapes):
                 shape = self._shape(n_points)
             if shape is not None and len(data) == shape[0].size:
                 layout, constants, expected, (sec, nanosec), points = shape

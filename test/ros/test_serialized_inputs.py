@@ -215,6 +215,18 @@ def test_the_chunk_reader_gives_what_the_general_reader_gives(sec, nanosec, fram
     assert parsed(ours) == parsed(general)
 
 
+def test_the_chunk_reader_keeps_a_bounded_number_of_shapes():
+    from adaptive_joint_ctrl.core.reference import ReferenceSample
+
+    reader = conversions.ReferenceChunkReader("shoulder", max_shapes=3)
+    for n_points in range(1, 30):
+        times = [k * 1_000_000 for k in range(n_points)]
+        data = conversions.ReferenceChunkBuffer("shoulder", n_points).fill(
+            0, times, [ReferenceSample(0.5, 0.0, 0.0)] * n_points)
+        assert reader.read(data) == conversions.trajectory_from_serialized(data)
+    assert len(reader._shapes) == 3
+
+
 def test_a_truncated_chunk_is_refused_as_malformed():
     from adaptive_joint_ctrl.core.reference import ReferenceSample
 
