@@ -163,8 +163,10 @@ def spin_nodes(build: Callable[[], Sequence[Node]], args: list[str] | None = Non
         for node in nodes:
             executor.add_node(node)
         # EventsExecutor.spin() of rclpy 7.1.6 busy-waits without serving timers,
-        # services or signals here; a spin_once loop does all three.
-        while rclpy.ok() and not stop.requested:
+        # services or signals here; a spin_once loop does all three. spin_once raises
+        # ExternalShutdownException on a context shut down before or during it, so the
+        # loop does not ask rclpy.ok() too: 1.5 us an event, ~7 events a lockstep step.
+        while not stop.requested:
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
