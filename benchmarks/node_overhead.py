@@ -31,6 +31,7 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import rclpy
 import rclpy.experimental
@@ -42,7 +43,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from ros_bare_transport import (  # noqa: E402
     BareController,
     BarePlant,
-    PlainEffortBuffer,
     PlainJointStateBuffer,
     PlainWire,
     SerializedWire,
@@ -51,7 +51,6 @@ from ros_bare_transport import (  # noqa: E402
 from adaptive_joint_ctrl.core.reference import CycloidReference  # noqa: E402
 from adaptive_joint_ctrl.core.scenario import load_scenario  # noqa: E402
 from adaptive_joint_ctrl.interface import conversions, topics  # noqa: E402
-from adaptive_joint_ctrl.interface.conversions import JointState  # noqa: E402
 from adaptive_joint_ctrl.interface.params_files import node_values  # noqa: E402
 from adaptive_joint_ctrl.interface.topics import PLANT_NODE, controller_node_name  # noqa: E402
 from adaptive_joint_ctrl.runtime.endpoints import subscription  # noqa: E402
@@ -97,10 +96,10 @@ def plant_steps(context: Context, n_total: int
         for joint, data in zip(plant.joint_names, serialized[k]):
             plant._on_serialized_effort(joint, data)
 
-    def bare_step(wire: type, effort_buffer: type) -> Callable[[int], None]:
+    def bare_step(wire: type) -> Callable[[int], None]:
         bare = BarePlant(Node(f"bare_plant_{wire.__name__.lower()}", context=context),
                          list(plant.joint_names), 1_000_000, wire=wire)
-        buffers = [effort_buffer(j) for j in plant.joint_names]
+        buffers = [wire.effort_buffer(j) for j in plant.joint_names]
         answered: set[str] = set()
 
         def step(_k: int) -> None:
@@ -109,8 +108,7 @@ def plant_steps(context: Context, n_total: int
                 bare.lockstep_effort(joint, buffer.effort(stamp, 1.0), answered, sys.maxsize)
         return step
 
-    return node_step, {"plain": bare_step(PlainWire, PlainEffortBuffer),
-                       "serialized": bare_step(SerializedWire, conversions.EffortBuffer)}
+    return node_step, {"plain": bare_step(PlainWire), "serialized": bare_step(SerializedWire)}
 
 
 def controller_steps(context: Context, n_total: int
@@ -140,24 +138,20 @@ def controller_steps(context: Context, n_total: int
         executor.spin_once(timeout_sec=0.05)
     for each in (reader, node):
         executor.remove_node(each)  # no events queue up while the steps are timed
-    state = PlainJointStateBuffer(("shoulder",))
-    state_cdr = conversions.JointStateBuffer(("shoulder",))
 
-    def message(k: int) -> JointState:
-        return state.fill(k * 1_000_000, (-1.57 + 1e-6 * k,), (0.01,), (0.0,))
+    def fill(buffer: Any, k: int) -> Any:
+        return buffer.fill(k * 1_000_000, (-1.57 + 1e-6 * k,), (0.01,), (0.0,))
 
-    def message_cdr(k: int) -> bytes:
-        return state_cdr.fill(k * 1_000_000, (-1.57 + 1e-6 * k,), (0.01,), (0.0,))
+    def bare_step(wire: type) -> Callable[[int], None]:
+        bare = BareController(Node(f"bare_controller_{wire.__name__.lower()}",
+                                   context=context), "shoulder", wire=wire)
+        state = wire.joint_state_buffer(("shoulder",))
+        return lambda k: bare.on_state(fill(state, k))
 
-    bare = BareController(Node("bare_controller", context=context), "shoulder",
-                          wire=PlainWire)
-    bare_cdr = BareController(Node("bare_controller_cdr", context=context), "shoulder",
-                              wire=SerializedWire)
-    serialized = [serialize_message(message(k)) for k in range(n_total)]
+    plain = PlainJointStateBuffer(("shoulder",))
+    serialized = [serialize_message(fill(plain, k)) for k in range(n_total)]
     return (lambda k: node._on_serialized_state(serialized[k]),
-            {"plain": lambda k: bare.on_state(message(k)),
-             "serialized": lambda k: bare_cdr.on_state(message_cdr(k))})
-
+            {"plain": bare_step(PlainWire), "serialized": bare_step(SerializedWire)})
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])

@@ -131,8 +131,7 @@ class PlainEffortBuffer(PlainJointStateBuffer):
     def __init__(self, joint: str) -> None:
         super().__init__((joint,), ("effort",))
 
-    def effort(self, stamp_ns: int, effort: float) -> JointState:
-        return self.fill(stamp_ns, efforts=(effort,))
+    effort = conversions.EffortBuffer.effort  # fills through this class's fill
 
 
 class PlainControllerStateBuffer(PlainJointStateBuffer):
@@ -141,8 +140,7 @@ class PlainControllerStateBuffer(PlainJointStateBuffer):
     def __init__(self) -> None:
         super().__init__(conversions.CONTROLLER_STATE_FIELDS, ("position",))
 
-    def state(self, stamp_ns: int, e: float, edot: float, out: LawOutput) -> JointState:
-        return self.fill(stamp_ns, positions=conversions._controller_state_values(e, edot, out))
+    state = conversions.ControllerStateBuffer.state  # as PlainEffortBuffer.effort
 
 
 class PlainClockBuffer:

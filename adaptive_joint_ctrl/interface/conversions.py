@@ -176,6 +176,13 @@ class _CdrLayout:
     def compile(self) -> struct.Struct:
         return struct.Struct("".join(self._format))
 
+    def constants(self, variable: Sequence[int]) -> tuple[Callable[[Sequence[Any]], Any], Any]:
+        """For a reader: the getter of every slot but ``variable`` from an unpacked
+        sample, and what it gives on this layout's own (a sample of this shape)."""
+        skip = set(variable)
+        getter = itemgetter(*(i for i in range(len(self.args)) if i not in skip))
+        return getter, getter(self.args)
+
 
 def _joint_state_layout(names: Sequence[str], fields: tuple[str, ...]
                         ) -> tuple[_CdrLayout, tuple[int, int], list[list[int]]]:
@@ -393,10 +400,8 @@ class JointStateReader:
                  fields: tuple[str, ...] = JOINT_STATE_ARRAYS) -> None:
         layout, stamp, arrays = _joint_state_layout(names, fields)
         self._struct = layout.compile()
-        variable = {*stamp, *(slot for slots in arrays for slot in slots)}
-        constant = [i for i in range(len(layout.args)) if i not in variable]
-        self._constants = itemgetter(*constant)
-        self._expected = self._constants(layout.args)
+        self._constants, self._expected = layout.constants(
+            [*stamp, *(slot for slots in arrays for slot in slots)])
         self._stamp = itemgetter(*stamp)
         # Each array's values are consecutive in the unpacked tuple.
         self._arrays = [slice(slots[0], slots[-1] + 1) if slots else slice(0, 0)
@@ -708,9 +713,9 @@ class ReferenceChunkReader:
 
     def _shape(self, n_points: int) -> tuple[struct.Struct, Callable, tuple, tuple, list]:
         layout, stamp, points = _chunk_layout(self._joint, n_points)
-        variable = {*stamp, *(slot for point in points for slot in point)}
-        constants = itemgetter(*(i for i in range(len(layout.args)) if i not in variable))
-        shape = (layout.compile(), constants, constants(layout.args), stamp, points)
+        constants, expected = layout.constants(
+            [*stamp, *(slot for point in points for slot in point)])
+        shape = (layout.compile(), constants, expected, stamp, points)
         self._shapes[n_points] = shape
         return shape
 
@@ -727,12 +732,16 @@ class ReferenceChunkReader:
                 values = layout.unpack(data)
                 if constants(values) == expected:
                     return SerializedTrajectory(_Header(_Stamp(values[sec], values[nanosec])),
-                                                self._names, tuple(
-                        tuple.__new__(SerializedTrajectoryPoint, (
-                            values[p:p + 1], values[v:v + 1], values[a:a + 1], (),
-                            _Stamp(values[s], values[n])))
-                        for p, v, a, s, n in points))
+                                                self._names, _chunk_points(values, points))
         return trajectory_from_serialized(data)
+
+
+def _chunk_points(values: tuple, points: list[tuple[int, ...]]
+                  ) -> tuple[SerializedTrajectoryPoint, ...]:
+    """A chunk's points from its unpacked sample, at ``_chunk_layout``'s slots."""
+    return tuple(tuple.__new__(SerializedTrajectoryPoint, (
+        values[p:p + 1], values[v:v + 1], values[a:a + 1], (), _Stamp(values[s], values[n])))
+        for p, v, a, s, n in points)
 
 
 def parse_trajectory(msg: JointTrajectory, joint: str, now_ns: int = 0) -> Trajectory:

@@ -33,6 +33,21 @@ def joint_state(sec: int, nanosec: int, frame_id: str, name: list[str], position
     return msg
 
 
+def trajectory(sec: int, nanosec: int, frame_id: str, joint_names: list[str],
+               point_values: list[tuple]) -> JointTrajectory:
+    """A ``JointTrajectory`` of ``(positions, velocities, accelerations, effort, sec,
+    nanosec)`` points."""
+    msg = JointTrajectory()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+    msg.header.frame_id, msg.joint_names = frame_id, joint_names
+    for positions, velocities, accelerations, effort, p_sec, p_nanosec in point_values:
+        point = JointTrajectoryPoint(positions=positions, velocities=velocities,
+                                     accelerations=accelerations, effort=effort)
+        point.time_from_start.sec, point.time_from_start.nanosec = p_sec, p_nanosec
+        msg.points.append(point)
+    return msg
+
+
 def same_floats(a, b) -> bool:
     return len(a) == len(b) and all(x == y or (math.isnan(x) and math.isnan(y))
                                     for x, y in zip(a, b))
@@ -144,15 +159,7 @@ points = st.lists(st.tuples(arrays, arrays, arrays, arrays, st.integers(-2**31, 
        points)
 def test_every_trajectory_field_as_rclpy_reads_it(sec, nanosec, frame_id, joint_names,
                                                   point_values):
-    msg = JointTrajectory()
-    msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
-    msg.header.frame_id, msg.joint_names = frame_id, joint_names
-    for positions, velocities, accelerations, effort, p_sec, p_nanosec in point_values:
-        point = JointTrajectoryPoint(positions=positions, velocities=velocities,
-                                     accelerations=accelerations, effort=effort)
-        point.time_from_start.sec, point.time_from_start.nanosec = p_sec, p_nanosec
-        msg.points.append(point)
-    data = serialize_message(msg)
+    data = serialize_message(trajectory(sec, nanosec, frame_id, joint_names, point_values))
     ours, theirs = conversions.trajectory_from_serialized(data), deserialize_message(
         data, JointTrajectory)
     assert isinstance(ours, conversions.SerializedTrajectory)  # not the fallback
@@ -194,15 +201,7 @@ def test_the_chunk_reader_gives_what_the_general_reader_gives(sec, nanosec, fram
     """The one-unpack chunk reader against ``trajectory_from_serialized`` on chunks of
     its shape and of nearby others (a second name, an effort, a missing velocity): the
     same trajectory, or the same refusal, from ``parse_trajectory``."""
-    msg = JointTrajectory()
-    msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
-    msg.header.frame_id, msg.joint_names = frame_id, joint_names
-    for positions, velocities, accelerations, effort, p_sec, p_nanosec in point_values:
-        point = JointTrajectoryPoint(positions=positions, velocities=velocities,
-                                     accelerations=accelerations, effort=effort)
-        point.time_from_start.sec, point.time_from_start.nanosec = p_sec, p_nanosec
-        msg.points.append(point)
-    data = serialize_message(msg)
+    data = serialize_message(trajectory(sec, nanosec, frame_id, joint_names, point_values))
     ours = conversions.ReferenceChunkReader("shoulder").read(data)
     general = conversions.trajectory_from_serialized(data)
     assert ours == general or repr(ours) == repr(general)  # NaN != NaN
