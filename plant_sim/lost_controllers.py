@@ -1,7 +1,7 @@
 """Which controllers the plant waits for, named for its log lines and ``/diagnostics``:
 the nodes that publish each joint's effort, as the graph shows them, and those that were
 there at the start and are gone since; and the reference generator, when it is the node
-that is gone (its liveliness lease on a joint's reference lapsed, runtime/lease_watch.py),
+that is gone (its presence's liveliness lease lapsed, runtime/lease_watch.py),
 so that a controller waiting for its reference is not blamed alone."""
 
 from __future__ import annotations
@@ -13,7 +13,6 @@ from rclpy.node import Node
 
 from adaptive_joint_ctrl.interface import topics
 from adaptive_joint_ctrl.runtime.diagnostics import NodeDiagnostics
-from adaptive_joint_ctrl.runtime.endpoints import message_class
 from adaptive_joint_ctrl.runtime.lease_watch import LeaseWatch
 
 REFERENCES_LOST = "references_lost"
@@ -46,13 +45,9 @@ class LostControllers:
         self._sources: dict[str, list[str]] = {}
         self._lost: dict[str, str] = {}
         self._time_s = time_s
-        # What each joint's reference lapse said, while it lasts.
-        self._gone_references: dict[str, str] = {}
-        trajectory = message_class(topics.TRAJECTORY_TYPE)
-        self._references = {
-            joint: LeaseWatch(node, trajectory, topics.reference(joint).name,
-                              lambda joint=joint: self._reference_changed(joint))
-            for joint in self._joints}
+        # What the generator's lapse said, while it lasts.
+        self._gone_reference = ""
+        self._reference = LeaseWatch(node, topics.REFERENCE_PRESENCE, self._reference_changed)
 
     def note_sources(self) -> None:
         """Remember who publishes each joint's effort now (the run's start)."""
@@ -64,20 +59,20 @@ class LostControllers:
         self._diagnostics.set_value("lost_controllers", "")
 
     def gone_references(self) -> str:
-        """The reference streams whose generator is gone, in words; empty if none."""
-        return "; ".join(sorted(set(self._gone_references.values())))
+        """The reference generator that is gone, in words; empty if none."""
+        return self._gone_reference
 
-    def _reference_changed(self, joint: str) -> None:
-        watch = self._references[joint]
+    def _reference_changed(self) -> None:
+        watch = self._reference
         if watch.lost:
             text = (f"the reference generator {watch.gone} is gone (its liveliness lease on "
                     f"{watch.subscription.topic_name} lapsed at t = {self._time_s():.3f} s)")
-            self._gone_references[joint] = text
+            self._gone_reference = text
             self._diagnostics.count(REFERENCES_LOST)
             self._diagnostics.error_limited(REFERENCES_LOST, f"{text}: the controllers "
                                                              "hold its last point")
         else:
-            self._gone_references.pop(joint, None)
+            self._gone_reference = ""
             self._node.get_logger().info(f"{watch.subscription.topic_name} has a live "
                                          "publisher again")
         self._diagnostics.set_value("lost_references", self.gone_references())
@@ -97,7 +92,7 @@ class LostControllers:
         now = self.effort_publishers()
         parts = []
         for joint in joints:
-            reference = self._references[joint]
+            reference = self._reference
             if now[joint] and reference.lost:
                 self._sources[joint] = now[joint]
                 parts.append(f"{', '.join(now[joint])} ({joint}; its reference generator "

@@ -45,12 +45,10 @@ from adaptive_joint_ctrl.output.exit_status import ExitStatus
 from adaptive_joint_ctrl.runtime.description import publish_robot_description
 from adaptive_joint_ctrl.runtime.diagnostics import NodeDiagnostics
 from adaptive_joint_ctrl.runtime.endpoints import (
-    message_class,
     publisher,
-    qos_profile,
     subscription,
 )
-from adaptive_joint_ctrl.runtime.lease_watch import leased_qos
+from adaptive_joint_ctrl.runtime.lease_watch import presence_publisher
 from adaptive_joint_ctrl.runtime.node_process import TEAR_DOWN_LIMIT_S, spin_node
 from adaptive_joint_ctrl.runtime.params import declare
 from plant_sim.arm_reset import ArmReset
@@ -144,10 +142,9 @@ class PlantSimNode(Node):
     def _create_interfaces(self) -> None:
         # The clock too keeps record_depth: a recorder records it like the record topics.
         depth = self._cfg["record_depth"]
-        # With a liveliness lease: a controller tells a killed plant from a paused one.
-        self._clock_pub = self.create_publisher(
-            message_class(topics.CLOCK.type_name), topics.CLOCK.name,
-            leased_qos(qos_profile(topics.CLOCK.qos, depth)))
+        self._clock_pub = publisher(self, topics.CLOCK, depth)
+        # A controller tells a killed plant from a paused one by its lease.
+        self._presence_pub = presence_publisher(self, topics.PLANT_PRESENCE)
         self._states_pub = publisher(self, topics.JOINT_STATES, depth)
         self._description_pub = publish_robot_description(self, self.stepper.model)
         self.ros2_control = on_ros2_control(self._cfg["interface"])

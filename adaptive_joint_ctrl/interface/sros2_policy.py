@@ -94,12 +94,12 @@ def _names(items: Iterable[topics.Topic]) -> tuple[str, ...]:
 def _plant(node: str, joints: Sequence[str], ros2_control: bool) -> NodeGrants:
     """The plant; on the ros2_control interface its loop is ``joint_states`` out and the
     gatherer's command in, as joint_state_broadcaster and a JointGroupEffortController.
-    It reads each joint's reference only for its publisher's liveliness lease
+    It watches the generator's presence for its liveliness lease
     (plant_sim/lost_controllers.py: a killed generator is named)."""
     publish = (topics.CLOCK, topics.JOINT_STATES, topics.APPLIED_EFFORT, topics.DISTURBANCE,
-               topics.DIAGNOSTICS, topics.ROBOT_DESCRIPTION,
+               topics.DIAGNOSTICS, topics.ROBOT_DESCRIPTION, topics.PLANT_PRESENCE,
                *(() if ros2_control else map(topics.joint_state, joints)))
-    subscribe = (topics.EXTERNAL_TORQUE, *map(topics.reference, joints),
+    subscribe = (topics.EXTERNAL_TORQUE, topics.REFERENCE_PRESENCE,
                  *((topics.effort_commands(),) if ros2_control else map(topics.effort, joints)))
     return NodeGrants(node, _names(publish), _names(subscribe),
                       reply=(RESET_SERVICE, START_SERVICE))
@@ -111,7 +111,8 @@ def _gatherer(node: str, joints: Sequence[str]) -> NodeGrants:
 
 
 def _reference_generator(node: str, joints: Sequence[str]) -> NodeGrants:
-    return NodeGrants(node, _names((topics.DIAGNOSTICS, *map(topics.reference, joints))),
+    return NodeGrants(node, _names((topics.DIAGNOSTICS, topics.REFERENCE_PRESENCE,
+                                    *map(topics.reference, joints))),
                       _names((topics.CLOCK,)))
 
 
@@ -122,7 +123,8 @@ def _joint_controller(node: str, joint: str, joints: Sequence[str],
     parameter); on the ros2_control interface all of them in ``joint_states``."""
     publish = (topics.effort(joint), topics.CONTROLLER_STATE, topics.DIAGNOSTICS)
     states = (topics.JOINT_STATES,) if ros2_control else tuple(map(topics.joint_state, joints))
-    subscribe = (topics.CLOCK, topics.reference(joint), topics.JOINT_TRAJECTORY, *states)
+    subscribe = (topics.CLOCK, topics.reference(joint), topics.JOINT_TRAJECTORY,
+                 topics.PLANT_PRESENCE, topics.REFERENCE_PRESENCE, *states)
     return NodeGrants(node, _names(publish), _names(subscribe), reply=(RESET_SERVICE,))
 
 

@@ -139,6 +139,7 @@ TRAJECTORY_TYPE = "trajectory_msgs/msg/JointTrajectory"
 CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
 DIAGNOSTICS_TYPE = "diagnostic_msgs/msg/DiagnosticArray"
 FLOAT64_ARRAY_TYPE = "std_msgs/msg/Float64MultiArray"
+EMPTY_TYPE = "std_msgs/msg/Empty"
 STRING_TYPE = "std_msgs/msg/String"
 
 
@@ -168,6 +169,21 @@ DISTURBANCE = Topic(
     "disturbance", JOINT_STATE_TYPE, TELEMETRY, PLANT_NODE,
     "`effort` = external torque applied over `[t_k, t_k+1)` (schedule plus run-time input)")
 CLOCK = Topic("clock", CLOCK_TYPE, TELEMETRY, PLANT_NODE, "sim time `t_k`")
+# Never written. Its publisher offers a liveliness lease (runtime/lease_watch.py), so a
+# killed node is seen gone within about a second. The lease sits on a topic of its own
+# because a leased writer and its leased readers renew the lease on every sample they
+# pass, which would cost each step of the loop's own topics.
+PRESENCE = Qos(1)
+
+
+def presence(node: str) -> Topic:
+    """``<node>/alive``: what tells ``node`` killed from paused or finished."""
+    return Topic(f"{node}/alive", EMPTY_TYPE, PRESENCE, node,
+                 "never written: its publisher's liveliness lease says the node is alive")
+
+
+PLANT_PRESENCE = presence(PLANT_NODE)
+REFERENCE_PRESENCE = presence(REFERENCE_NODE)
 # As robot_state_publisher offers it: a late reader (RViz, a recorder) still gets it.
 DESCRIPTION = Qos(1, transient_local=True)
 ROBOT_DESCRIPTION = Topic(
@@ -304,7 +320,8 @@ def topic_table(joint: str = "<joint>") -> list[tuple[str, Topic]]:
     controller = controller_node_name(joint)
     rows = [JOINT_STATES, joint_state(joint), effort(joint), reference(joint),
             JOINT_TRAJECTORY, CONTROLLER_STATE, CLOCK, APPLIED_EFFORT, DISTURBANCE,
-            EXTERNAL_TORQUE, ROBOT_DESCRIPTION, DIAGNOSTICS]
+            EXTERNAL_TORQUE, ROBOT_DESCRIPTION, PLANT_PRESENCE, REFERENCE_PRESENCE,
+            DIAGNOSTICS]
     owners = {JOINT_TRAJECTORY.name: controller, CONTROLLER_STATE.name: controller,
               EXTERNAL_TORQUE.name: PLANT_NODE}
     return [(resolve(t.name, "", owners.get(t.name, "")), t) for t in rows]

@@ -41,7 +41,7 @@ from adaptive_joint_ctrl.interface.parameters import (
 )
 from adaptive_joint_ctrl.runtime.diagnostics import NodeDiagnostics
 from adaptive_joint_ctrl.runtime.endpoints import message_class, qos_profile
-from adaptive_joint_ctrl.runtime.lease_watch import leased_qos
+from adaptive_joint_ctrl.runtime.lease_watch import presence_publisher
 from adaptive_joint_ctrl.runtime.node_process import spin_node
 from adaptive_joint_ctrl.runtime.params import declare
 from adaptive_joint_ctrl.runtime.plant_watch import watch_sim_clock
@@ -88,12 +88,12 @@ class ReferenceGeneratorNode(Node):
         self._horizon_steps = max(1, round(values["horizon"] / values["control_period"]))
         self.diagnostics = NodeDiagnostics(self, (), ("publications", "restarts"))
         depth = chunks_kept(values)
-        # With a liveliness lease: a controller, and the plant, see a killed generator
-        # gone within a second (runtime/lease_watch.py), not once the graph forgets it.
         self._pubs = {j: self.create_publisher(
-            message_class(topic.type_name), topic.name,
-            leased_qos(qos_profile(topic.qos, depth)))
+            message_class(topic.type_name), topic.name, qos_profile(topic.qos, depth))
             for j, topic in ((j, topics.reference(j)) for j in self.joints)}
+        # A controller, and the plant, see a killed generator gone within a second by its
+        # lease (runtime/lease_watch.py), not once the graph forgets it.
+        self._presence_pub = presence_publisher(self, topics.REFERENCE_PRESENCE)
         self._chunks = {j: cdr.ReferenceChunkBuffer(j, self._chunk_steps)
                         for j in self.joints}
         self._sources = self._build_sources(values)

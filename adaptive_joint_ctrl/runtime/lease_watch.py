@@ -1,13 +1,13 @@
-"""Whether the publishers of a stream are alive, before the graph says one is gone.
+"""Whether a node is alive, before the graph says it is gone.
 
 A process killed (SIGKILL) stays in the graph until its participant's lease runs out
-(Fast DDS: 20 s), so its publishers still count. A publisher that offers a liveliness
-lease (``leased_qos``, ``LEASE_S``) is seen gone once the lease lapses. Fast DDS reports
-a lapse only to a reader that requests a finite lease itself, and such a reader does
-not match a publisher that offers none (``ros2 topic pub``, ``bag_replay``). So the watch
-is a reader of its own beside the stream's reader, which keeps the default QoS and
-matches every publisher; the watch drops what it receives, and ignores the publishers it
-cannot match.
+(Fast DDS: 20 s), so its publishers still count. A node's presence publisher
+(``presence_publisher``, on ``<node>/alive``) offers a liveliness lease (``LEASE_S``) and
+is never written; a ``LeaseWatch`` sees it gone once the lease lapses. Fast DDS reports
+a lapse only to a reader that requests a finite lease itself, and such a reader does not
+match a publisher that offers none, which the watch ignores. The lease is not offered on
+the streams themselves: a leased writer and its leased readers renew it on every sample,
+which would cost every step of the loop.
 """
 
 from __future__ import annotations
@@ -21,6 +21,9 @@ from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import LivelinessPolicy, QoSProfile, ReliabilityPolicy
 
+from adaptive_joint_ctrl.interface.topics import Topic
+from adaptive_joint_ctrl.runtime.endpoints import message_class, qos_profile
+
 # The liveliness lease a publisher offers, s: a killed process is seen gone this long
 # after its last assertion (Fast DDS asserts an automatic lease several times in it).
 LEASE_S = 1.0
@@ -28,25 +31,27 @@ LEASE_S = 1.0
 WATCH_LEASE_S = 2.0 * LEASE_S
 
 
-def leased_qos(qos: QoSProfile) -> QoSProfile:
-    """``qos`` offering the liveliness lease ``LEASE_S`` (asserted by the process)."""
+def presence_publisher(node: Node, topic: Topic) -> Any:
+    """The publisher of ``topic`` (``interface.topics.presence``) offering the liveliness
+    lease ``LEASE_S``, asserted by the process; it is never written."""
+    qos = qos_profile(topic.qos)
     qos.liveliness = LivelinessPolicy.AUTOMATIC
     qos.liveliness_lease_duration = Duration(seconds=LEASE_S)
-    return qos
+    return node.create_publisher(message_class(topic.type_name), topic.name, qos)
 
 
 def _drop(_data: Any) -> None:
-    """What the watch receives is the stream's reader's to take."""
+    """A presence topic carries nothing."""
 
 
 class LeaseWatch:
-    """Watches the leased publishers of ``topic`` (of message type ``msg_type``) on
-    ``node``; ``on_change()`` is called when one lapses or comes back."""
+    """Watches the leased publishers of ``topic`` (a ``presence`` topic) on ``node``;
+    ``on_change()`` is called when one lapses or comes back."""
 
-    def __init__(self, node: Node, msg_type: type, topic: str,
+    def __init__(self, node: Node, topic: Topic,
                  on_change: Callable[[], None] | None = None) -> None:
         self._node = node
-        self._topic = topic
+        self._topic = topic.name
         self._on_change = on_change
         self._alive = 0
         self._lapsed = 0
@@ -55,7 +60,7 @@ class LeaseWatch:
                          liveliness=LivelinessPolicy.AUTOMATIC,
                          liveliness_lease_duration=Duration(seconds=WATCH_LEASE_S))
         self.subscription = node.create_subscription(
-            msg_type, topic, _drop, qos, raw=True,
+            message_class(topic.type_name), topic.name, _drop, qos, raw=True,
             event_callbacks=SubscriptionEventCallbacks(liveliness=self._on_liveliness,
                                                        incompatible_qos=_drop))
 

@@ -23,7 +23,7 @@ from rclpy.node import Node
 
 from adaptive_joint_ctrl.interface import cdr, topics
 from adaptive_joint_ctrl.runtime.diagnostics import NodeDiagnostics
-from adaptive_joint_ctrl.runtime.endpoints import message_class, subscription
+from adaptive_joint_ctrl.runtime.endpoints import subscription
 from adaptive_joint_ctrl.runtime.lease_watch import LeaseWatch
 
 # How long a node on sim time may go without a clock before an unremapped one says so, s.
@@ -148,8 +148,7 @@ class StateWatch:
         self._at: float | None = None
         # The plant's clock offers a liveliness lease: a killed plant is told from a
         # finished or paused one before the graph forgets it.
-        self._lease = LeaseWatch(node, message_class(topics.CLOCK.type_name),
-                                 topics.CLOCK.name)
+        self._lease = LeaseWatch(node, topics.PLANT_PRESENCE)
         self._timer = node.create_timer(STATE_CHECK_S, self._check,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
 

@@ -95,8 +95,7 @@ class ReferenceInput:
         self._chunk_reader = cdr.ReferenceChunkReader(joint)
         self._stream = subscription(node, topics.reference(joint), self._take_serialized,
                                     raw=True)
-        self._lease = LeaseWatch(node, self._stream.msg_type, self._stream.topic_name,
-                                 self._on_lease)
+        self._lease = LeaseWatch(node, topics.REFERENCE_PRESENCE, self._on_lease)
         self._lease_error = ""
         self._command = None if command_topic is None else subscription(
             node, topics.JOINT_TRAJECTORY, self._take_command, name=command_topic, raw=True)
@@ -112,7 +111,8 @@ class ReferenceInput:
     def _on_lease(self) -> None:
         if self._lease.lost:
             self._lease_error = (f"the reference generator {self._lease.gone} is gone (its "
-                                 f"liveliness lease on {self._stream.topic_name} lapsed): "
+                                 f"liveliness lease on {self._lease.subscription.topic_name} "
+                                 "lapsed): "
                                  f"{self.joint} holds its reference's last point")
             self._diagnostics.set_error(self._lease_error)
             self._node.get_logger().error(self._lease_error)
