@@ -16,6 +16,9 @@ friction); the URDF arms also their armature where the file gives none (``armatu
 kg m^2) and the joints to lock (``locked_joints``; a path only: a known arm's are
 fixed). ``engine="mujoco"`` steps any arm but the two-link one in MuJoCo
 (``plant_sim.mujoco_engine``). Pinocchio is imported only when a Pinocchio arm is built.
+
+The nodes' ``model`` parameter names a URDF path's arm ``urdf`` (``URDF_PATH_MODEL``), the
+file in a parameter of its own: a ROS parameter's choices cannot state "or a path".
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ URDF_ARMS = ("ur5", "panda")
 ENGINES = ("pinocchio", "mujoco")
 DEFAULT_ENGINE = "pinocchio"
 DEFAULT_MODEL = "puma560_2link"
+URDF_PATH_MODEL = "urdf"
 TWO_LINK_JOINT_NAMES = ("shoulder", "elbow")
 NO_OFFSET = (0.0, 0.0, 0.0)
 
@@ -52,7 +56,9 @@ def is_urdf_path(kind: str) -> bool:
 def has_compiled_step(kind: str) -> bool:
     """Whether a model of ``kind`` has a compiled held step here (the two-link arm's
     ``plant_sim._puma_rk4``, where it was built; Pinocchio and MuJoCo are compiled
-    already)."""
+    already). ``kind`` may be the nodes' ``URDF_PATH_MODEL``."""
+    if kind == URDF_PATH_MODEL:
+        return False
     _check_kind(kind)
     return kind == "puma560_2link" and compiled_step_available()
 

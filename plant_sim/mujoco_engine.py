@@ -207,6 +207,12 @@ class MujocoArm:
         return self._arm
 
     @property
+    def urdf(self) -> str:
+        """The arm's URDF document, its ``robot_description``: the Pinocchio arm's."""
+        from plant_sim.robot_description import urdf_for_model
+        return urdf_for_model(self._arm)
+
+    @property
     def mujoco_model(self) -> mujoco.MjModel:
         """The MuJoCo model, under the conditions of the last step."""
         return self._mj

@@ -1,5 +1,10 @@
 """The plant node's parameters to a ``PlantStepper``, without ROS: the checks a params file
-needs that a parameter's own range cannot state, and the stepper they configure."""
+needs that a parameter's own range cannot state, and the stepper they configure.
+
+The arm is ``plant_sim.models.build_arm_model``'s, from the same options a scenario's
+``plant`` section gives the offline runner: ``model`` (``urdf`` with ``urdf_path`` for a
+URDF file), ``locked_joints`` and ``armature`` (YAML/JSON text, as ``disturbances``: a
+parameter cannot be an empty array or a mapping), ``engine`` and ``joint_limits``."""
 
 from __future__ import annotations
 
@@ -11,7 +16,12 @@ import yaml
 from plant_sim.disturbances import DisturbanceSchedule, disturbance_from_dict
 from plant_sim.misses import MissModel
 from plant_sim.model import PlantConditions, Puma560Params
-from plant_sim.models import build_arm_model, has_compiled_step
+from plant_sim.models import (
+    URDF_PATH_MODEL,
+    build_arm_model,
+    has_compiled_step,
+    model_joint_names,
+)
 from plant_sim.stepper import PlantStepper
 
 
@@ -36,6 +46,65 @@ def check_arrays(cfg: Mapping[str, Any], n: int) -> None:
         raise ValueError("effort_limits must be >= 0 (0 = no limit)")
 
 
+def arm_kind(cfg: Mapping[str, Any]) -> str:
+    """The ``build_arm_model`` kind the parameters name: ``model``, or ``urdf_path`` for
+    ``model`` ``urdf``; ``ValueError`` in one line for a path without ``urdf`` or the
+    reverse."""
+    model, path = cfg["model"], cfg["urdf_path"]
+    if model == URDF_PATH_MODEL:
+        if not path:
+            raise ValueError("model 'urdf' needs urdf_path (the URDF file)")
+        return path
+    if path:
+        raise ValueError(f"urdf_path is for model 'urdf'; model is {model!r}")
+    return model
+
+
+def locked_joints_from_param(text: str) -> dict[str, float]:
+    """``locked_joints`` (a YAML/JSON mapping of joint name to position, rad or m)."""
+    value = _yaml_value("locked_joints", text) or {}
+    if not isinstance(value, dict) or not all(
+            isinstance(k, str) and _is_number(v) for k, v in value.items()):
+        raise ValueError(f"locked_joints must map joint names to positions, got {text!r}")
+    return {k: float(v) for k, v in value.items()}
+
+
+def armature_from_param(text: str) -> float | dict[str, float] | None:
+    """``armature`` (kg m^2: a number, or a YAML/JSON mapping of joint name to number;
+    empty: the arm's own, ``None``)."""
+    if not text.strip():
+        return None
+    value = _yaml_value("armature", text)
+    if _is_number(value):
+        return float(value)
+    if isinstance(value, dict) and all(isinstance(k, str) and _is_number(v)
+                                       for k, v in value.items()):
+        return {k: float(v) for k, v in value.items()}
+    raise ValueError(f"armature must be a number or map joint names to numbers (kg m^2), "
+                     f"got {text!r}")
+
+
+def _yaml_value(name: str, text: str) -> Any:
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as error:
+        raise ValueError(f"{name}: not YAML: {error}".splitlines()[0]) from error
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def default_joint_names(cfg: Mapping[str, Any]) -> tuple[str, ...]:
+    """The joints of the arm that ``model``, ``urdf_path`` and ``locked_joints`` name, in
+    state order: the ``joint_names`` parameter's default."""
+    kind = arm_kind(cfg)
+    if kind == cfg["model"]:
+        return model_joint_names(kind)
+    return build_arm_model(kind, locked_joints=locked_joints_from_param(
+        cfg["locked_joints"])).joint_names
+
+
 def build_stepper(cfg: Mapping[str, Any], joint_names: Sequence[str]) -> PlantStepper:
     """The stepper the plant node's parameters ``cfg`` describe (SI units, radians).
 
@@ -52,8 +121,10 @@ def build_stepper(cfg: Mapping[str, Any], joint_names: Sequence[str]) -> PlantSt
                and v != getattr(defaults, k.split(".", 1)[1])}
     if len(cfg["payload_offset"]) != 3:
         raise ValueError(f"payload_offset needs 3 values (m), got {cfg['payload_offset']}")
-    model = build_arm_model(cfg["model"], joint_names, changed,
-                            cfg["payload_offset"], cfg["friction"])
+    model = build_arm_model(arm_kind(cfg), joint_names, changed, cfg["payload_offset"],
+                            cfg["friction"], armature_from_param(cfg["armature"]),
+                            locked_joints_from_param(cfg["locked_joints"]), cfg["engine"],
+                            cfg["joint_limits"])
     try:
         entries = yaml.safe_load(cfg["disturbances"]) or []
         events = tuple(disturbance_from_dict(entry) for entry in entries)

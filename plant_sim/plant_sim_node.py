@@ -35,9 +35,9 @@ from adaptive_joint_ctrl.core.sensors import JointSensors, SensorConfig
 from adaptive_joint_ctrl.interface import cdr, conversions, topics
 from adaptive_joint_ctrl.interface.conversions import BadInput, JointState
 from adaptive_joint_ctrl.interface.parameters import (
-    model_param,
+    plant_arm_params,
     plant_joint_params,
-    plant_params,
+    plant_node_params,
     refusal,
     specs_by_name,
 )
@@ -80,12 +80,12 @@ class PlantSimNode(Node):
 
     def __init__(self, node_name: str = "plant_sim", **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
-        cfg = declare(self, (model_param(),))
+        cfg = declare(self, plant_arm_params())
         if self.get_parameter("use_sim_time").value:
             raise ValueError(SIM_TIME_REFUSAL)
-        base = plant_params(cfg["model"])
-        self._params = specs_by_name((model_param(), *base))
-        cfg.update(declare(self, base))
+        base = plant_node_params(cfg)
+        self._params = specs_by_name(base)
+        cfg.update(declare(self, [spec for spec in base if spec.name not in cfg]))
         self.joint_names = tuple(cfg["joint_names"])
         n = len(self.joint_names)
         self._params.update(specs_by_name(plant_joint_params(n)))
@@ -125,7 +125,7 @@ class PlantSimNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._on_parameters_set)
         self.get_logger().info(
-            f"{cfg['timing_mode']} plant, joints {list(self.joint_names)}, period "
+            f"{cfg['timing_mode']} {cfg['engine']} plant, joints {list(self.joint_names)}, period "
             f"{cfg['control_period']} s, {self.n_steps or 'unbounded'} steps, "
             f"{self.plant_step} RK4; waiting for "
             f"controllers" + ("" if cfg["autostart"] else " and ~/start"))
@@ -484,9 +484,9 @@ class PlantSimNode(Node):
 
 def help_parameters() -> dict[str, tuple]:
     """The plant's parameters for ``--help`` (the per-joint ones for the default joints)."""
-    base = plant_params()
+    base = plant_node_params()
     joints = next(p.default for p in base if p.name == "joint_names")
-    return {"plant_sim": (model_param(), *base, *plant_joint_params(len(joints)))}
+    return {"plant_sim": (*base, *plant_joint_params(len(joints)))}
 
 
 def main(args: list[str] | None = None) -> None:

@@ -223,11 +223,92 @@ def test_the_pandas_open_loop_amplifies_rounding_past_the_tolerance():
     assert gap[-1] > ENGINE_TOLERANCE_RAD
 
 
-def test_a_mujoco_scenario_is_refused_over_ros():
-    """The plant_sim node steps Pinocchio: its params would not be the offline run's."""
-    from adaptive_joint_ctrl.interface.params_files import node_values
-    with pytest.raises(ValueError, match="runs offline only"):
-        node_values(load_scenario("ur5_p3", {"plant.engine": "mujoco"}))
+def panda_urdf_path_scenario(overrides: dict | None = None):
+    """panda_p3 with its arm given as a URDF path: the file of the known arm, the fingers
+    locked by name and the armature set, as a user's own arm would be."""
+    return load_scenario("panda_p3", {
+        "plant.model": str(arm_urdf_path("panda")),
+        "plant.locked_joints": dict(ARM_CONFIGS["panda"].locked_joints),
+        "plant.armature": {name: 0.1 for name in model_joint_names("panda")},
+        **(overrides or {})})
+
+
+def node_stepper(scenario):
+    """The plant node's stepper from the scenario's plant parameters, as the node builds
+    it (the specs' defaults under the params file's values)."""
+    from adaptive_joint_ctrl.interface.parameters import (
+        plant_arm_params,
+        plant_joint_params,
+        plant_node_params,
+    )
+    from adaptive_joint_ctrl.interface.params_files import plant_values
+    from plant_sim.plant_config import build_stepper
+
+    values = plant_values(scenario)
+    arm = {spec.name: spec.default for spec in plant_arm_params()} | values
+    specs = (*plant_node_params(arm), *plant_joint_params(len(scenario.joint_names)))
+    cfg = {spec.name: spec.default for spec in specs} | values
+    assert tuple(cfg["joint_names"]) == scenario.joint_names
+    return build_stepper(cfg, scenario.joint_names)
+
+
+NODE_CASES = {
+    "ur5_p3 on mujoco, its limits on": lambda: load_scenario(
+        "ur5_p3", {"plant.engine": "mujoco", "plant.joint_limits": True}),
+    "puma6_p3 on mujoco": lambda: load_scenario("puma6_p3", {"plant.engine": "mujoco"}),
+    "the panda as a URDF path": panda_urdf_path_scenario,
+    "the panda as a URDF path on mujoco": lambda: panda_urdf_path_scenario(
+        {"plant.engine": "mujoco"}),
+}
+
+
+@pytest.mark.parametrize("case", NODE_CASES)
+def test_the_plant_node_steps_the_offline_runners_arm(case):
+    """The plant node's parameters (params_files.plant_values) build the arm the offline
+    runner steps: the same class, engine, joints, armature and joint limits, and the same
+    held step to the last bit."""
+    scenario = NODE_CASES[case]()
+    model = node_stepper(scenario).model
+    assert type(model) is type(scenario.model)
+    assert model.engine == scenario.model.engine
+    assert model.joint_names == scenario.joint_names
+    assert np.array_equal(model.model.armature, scenario.model.model.armature)
+    assert getattr(model, "joint_limits", False) == getattr(scenario.model, "joint_limits",
+                                                            False)
+    conditions = PlantConditions(scenario.initial_conditions.payload_kg)
+    x = scenario.initial_state()
+    u = tuple(np.linspace(-2.0, 2.0, len(x) // 2))
+    ours = model.held_step_function(conditions)(x, u, 0.001, 4)
+    assert ours == scenario.model.held_step_function(conditions)(x, u, 0.001, 4)
+
+
+def test_a_urdf_path_reaches_the_node_as_an_absolute_path(tmp_path, monkeypatch):
+    """The plant node may run in another directory than the scenario was read in."""
+    from adaptive_joint_ctrl.interface.params_files import plant_values
+    (tmp_path / "arm.urdf").write_bytes(arm_urdf_path("ur5").read_bytes())
+    monkeypatch.chdir(tmp_path)
+    values = plant_values(load_scenario("ur5_p3", {"plant.model": "arm.urdf",
+                                                   "plant.armature": 0.1}))
+    assert values["model"] == "urdf" and values["urdf_path"] == str(tmp_path / "arm.urdf")
+    assert yaml.safe_load(values["armature"]) == 0.1
+    assert "engine" not in values and "locked_joints" not in values
+
+
+@pytest.mark.parametrize("change,refusal", [
+    ({"model": "urdf"}, "^model 'urdf' needs urdf_path"),
+    ({"urdf_path": "/tmp/arm.urdf"}, "^urdf_path is for model 'urdf'"),
+    ({"locked_joints": "[1, 2]"}, "^locked_joints must map joint names to positions"),
+    ({"armature": "{a: fast}"}, "^armature must be a number or map joint names"),
+    ({"engine": "mujoco"}, "the puma560_2link model .* engine must be pinocchio"),
+])
+def test_the_plant_node_refuses_a_misfit_arm_in_one_line(change, refusal):
+    from adaptive_joint_ctrl.interface.parameters import plant_joint_params, plant_node_params
+    from plant_sim.plant_config import build_stepper
+    specs = (*plant_node_params(), *plant_joint_params(2))
+    cfg = {spec.name: spec.default for spec in specs} | change
+    with pytest.raises(ValueError, match=refusal) as error:
+        build_stepper(cfg, ("shoulder", "elbow"))
+    assert "\n" not in str(error.value)
 
 
 def test_mujoco_joint_limits_stop_a_joint_at_its_range():

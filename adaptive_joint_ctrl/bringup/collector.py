@@ -125,7 +125,8 @@ def result_from_record(record: RunRecord, scenario: Scenario) -> SimulationResul
     return SimulationResult(
         scenario=scenario.name, joint_names=names,
         t=step_times_s(stamps),
-        event_times=scenario.schedule().event_times(), diverged_at_s=diverged, **columns)
+        event_times=scenario.schedule().event_times(), diverged_at_s=diverged,
+        engine=getattr(scenario.model, "engine", "pinocchio"), **columns)
 
 
 class RunCollector(Node):

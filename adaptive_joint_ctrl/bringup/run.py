@@ -177,7 +177,7 @@ class BringUp:
         refused = node_prefixes_refusal(self.node_prefixes, processes)
         if refused:
             raise ValueError(refused)
-        plant_values(scenario)  # refuses a scenario the nodes cannot run (plant.engine)
+        plant_values(scenario)  # refuses a scenario the nodes cannot run
         self.children: list[Child] = []
         self._child_env: dict[str, str] | None = None
         self.exit_codes: dict[str, int | None] = {}

@@ -13,7 +13,7 @@ docs/ros_interface.md from the same specs. The laws' parameters come from the co
 from __future__ import annotations
 
 import difflib
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import replace
 from typing import Any
 
@@ -28,14 +28,23 @@ from adaptive_joint_ctrl.core.sensors import MAX_SENSOR_SEED, VELOCITY_SOURCES
 from adaptive_joint_ctrl.interface.topics import MAX_RECORD_DEPTH, TELEMETRY_DEPTH
 from plant_sim.misses import MAX_MISS_SEED
 from plant_sim.model import HELD_STEP_IMPLEMENTATIONS, Puma560Params
-from plant_sim.models import DEFAULT_MODEL, MODEL_KINDS, NO_OFFSET, model_joint_names
+from plant_sim.models import (
+    DEFAULT_ENGINE,
+    DEFAULT_MODEL,
+    ENGINES,
+    MODEL_KINDS,
+    NO_OFFSET,
+    URDF_PATH_MODEL,
+    model_joint_names,
+)
+from plant_sim.plant_config import default_joint_names
 from plant_sim.stepper import EFFORT_APPLICATIONS
 
 # 99 is left to the kernel's own real-time threads (watchdogs, migration), as
 # realtime_tools does.
 MAX_REALTIME_PRIORITY = 98
 SAFE_ACTIONS = ("hold", "zero", "damping")
-MODELS = MODEL_KINDS
+MODELS = (*MODEL_KINDS, URDF_PATH_MODEL)
 TIMING_MODES = ("lockstep", "realtime")
 REFERENCE_SOURCES = ("cycloid", "bag")
 MODEL_KNOWLEDGE = ("exact", "nominal")
@@ -85,8 +94,10 @@ def _record_depth(topics: str) -> ParameterSpec:
 
 def model_param() -> ParameterSpec:
     """The arm model, read first: the joint names' default is its joints."""
-    return ParameterSpec("model", DEFAULT_MODEL, "arm model: puma560_2link (thesis eq. 4.1) or "
-                         "puma560 (six joints, Pinocchio)", choices=MODELS, read_only=True)
+    return ParameterSpec("model", DEFAULT_MODEL, "arm model: puma560_2link (thesis eq. 4.1), "
+                         "puma560 (six joints), ur5, panda (example-robot-data's URDFs) or "
+                         "urdf (the file urdf_path; plant_sim only)", choices=MODELS,
+                         read_only=True)
 
 
 def _model_params(what: str) -> tuple[ParameterSpec, ...]:
@@ -96,10 +107,10 @@ def _model_params(what: str) -> tuple[ParameterSpec, ...]:
                         f"{what} constant {name} of eq. 4.1 (SI; puma560_2link only)", -1e6, 1e6,
                         read_only=True)
           for name in Puma560Params.__dataclass_fields__),
-        ParameterSpec("payload_offset", list(NO_OFFSET), "payload position in frame {6}, m "
-                      "(puma560 only)", read_only=True),
-        ParameterSpec("friction", False, "the table's joint friction (puma560 only)",
-                      read_only=True),
+        ParameterSpec("payload_offset", list(NO_OFFSET), "payload position in frame {6} "
+                      "(puma560) or the URDF arm's payload frame, m", read_only=True),
+        ParameterSpec("friction", False, "the table's joint friction (puma560), the URDF's "
+                      "damping and friction (URDF arms)", read_only=True),
     )
 
 
@@ -188,13 +199,43 @@ def controller_law_params(controller_type: str) -> tuple[ParameterSpec, ...]:
 
 # --- plant_sim ------------------------------------------------------------------------
 
-def plant_params(model: str = DEFAULT_MODEL) -> tuple[ParameterSpec, ...]:
-    """Parameters read once ``model`` (``model_param``) is known, before the joint
-    count."""
+def _arm_file_params() -> tuple[ParameterSpec, ...]:
     return (
-        ParameterSpec("joint_names", list(model_joint_names(model)), "joints, model order "
+        ParameterSpec("urdf_path", "", "model urdf: the URDF file of a serial chain of "
+                      "revolute joints (docs/arms.md)", read_only=True),
+        ParameterSpec("locked_joints", "{}", "model urdf: joints locked out of the arm, a "
+                      "YAML/JSON mapping of joint name to position, rad or m",
+                      read_only=True),
+    )
+
+
+def plant_arm_params() -> tuple[ParameterSpec, ...]:
+    """What fixes the plant's joints, which the node reads first: the model and, for a
+    URDF file, the file and the joints locked out of the arm
+    (``plant_sim.plant_config.default_joint_names``)."""
+    return (model_param(), *_arm_file_params())
+
+
+def plant_params(model: str = DEFAULT_MODEL, joint_names: Sequence[str] | None = None
+                 ) -> tuple[ParameterSpec, ...]:
+    """Parameters read once ``model`` (``model_param``) is known, before the joint count;
+    ``joint_names`` the arm's (default: the model's own). The URDF file's two come first,
+    for the node to read them with the model (``plant_arm_params``)."""
+    names = model_joint_names(model) if joint_names is None else joint_names
+    return (
+        *_arm_file_params(),
+        ParameterSpec("joint_names", list(names), "joints, model order "
                       "(default: the model's)", read_only=True),
         *_model_params("model"),
+        ParameterSpec("armature", "", "URDF arms: armature of the joints the file gives "
+                      "none, kg m^2, a number or a YAML/JSON mapping of joint name to number; "
+                      "empty: the arm's (0.1 for ur5 and panda, 0 for a URDF file)",
+                      read_only=True),
+        ParameterSpec("engine", DEFAULT_ENGINE, "what integrates the arm: pinocchio (this "
+                      "package's RK4) or mujoco (MuJoCo's RK4; not puma560_2link)",
+                      choices=ENGINES, read_only=True),
+        ParameterSpec("joint_limits", False, "engine mujoco: MuJoCo's joint limit "
+                      "constraints at the URDF's position limits", read_only=True),
         ParameterSpec("timing_mode", "lockstep", "lockstep (sim time, deterministic) or "
                       "realtime (wall-clock timer, zero-order hold)", choices=TIMING_MODES,
                       read_only=True),
@@ -261,6 +302,14 @@ def plant_params(model: str = DEFAULT_MODEL) -> tuple[ParameterSpec, ...]:
                       "until all readers acknowledged joint_states; 0 = off", 0, 10**6),
         ParameterSpec("ack_timeout", 1.0, "bound of one back-pressure wait, s", 1e-3, 60.0),
     )
+
+
+def plant_node_params(arm: Mapping[str, Any] | None = None) -> tuple[ParameterSpec, ...]:
+    """``model_param`` and ``plant_params`` of the arm that the values of
+    ``plant_arm_params`` name (``None``: the default model's)."""
+    names = None if arm is None else default_joint_names(arm)
+    return (model_param(), *plant_params(DEFAULT_MODEL if arm is None else arm["model"],
+                                         names))
 
 
 def plant_joint_params(n: int) -> tuple[ParameterSpec, ...]:

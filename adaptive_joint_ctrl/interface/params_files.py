@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import fields
@@ -45,7 +46,13 @@ from adaptive_joint_ctrl.interface.topics import (
     controller_node_name,
 )
 from plant_sim.model import Puma560Params
-from plant_sim.models import DEFAULT_MODEL, NO_OFFSET
+from plant_sim.models import (
+    DEFAULT_ENGINE,
+    DEFAULT_MODEL,
+    NO_OFFSET,
+    URDF_PATH_MODEL,
+    is_urdf_path,
+)
 
 PARAMS_DIR = Path(__file__).resolve().parents[2] / "config" / "params"
 GENERATED_HEADER = ("# Generated from config/scenarios/{name}.yaml by\n"
@@ -100,17 +107,39 @@ def _model_params(scenario: Scenario) -> dict[str, Any]:
     return {f"model_params.{k}": float(v) for k, v in model_values.items()}
 
 
+def _arm_values(scenario: Scenario) -> dict[str, Any]:
+    """The plant's arm as ``plant_sim.models.build_arm_model`` takes it from the scenario:
+    the model (``urdf`` and the file's absolute path for a URDF path), and where the
+    scenario sets them, the locked joints, the armature, the engine and its joint limits
+    (the node's defaults are the model's own and the pinocchio engine)."""
+    plant = scenario.raw.get("plant", {})
+    kind = scenario.model_kind
+    values: dict[str, Any] = {"model": kind}
+    if is_urdf_path(kind):
+        values.update(model=URDF_PATH_MODEL, urdf_path=os.path.abspath(kind))
+    if plant.get("locked_joints"):
+        values["locked_joints"] = json.dumps({k: float(v) for k, v in
+                                              plant["locked_joints"].items()})
+    armature = plant.get("armature")
+    if armature is not None:
+        values["armature"] = json.dumps(
+            {k: float(v) for k, v in armature.items()} if isinstance(armature, Mapping)
+            else float(armature))
+    engine = getattr(scenario.model, "engine", DEFAULT_ENGINE)
+    if engine != DEFAULT_ENGINE:
+        values["engine"] = engine
+    if plant.get("joint_limits", False):
+        values["joint_limits"] = True
+    return values
+
+
 def plant_values(scenario: Scenario) -> dict[str, Any]:
-    """ROS parameters of the plant simulator for ``scenario``; ``ValueError`` for a
-    scenario the node cannot step as the offline runner does (another engine)."""
-    engine = getattr(scenario.model, "engine", "pinocchio")
-    if engine != "pinocchio":
-        raise ValueError(f"scenario {scenario.name}: plant.engine {engine} runs offline only "
-                         "(adaptive-joint-sim); the plant_sim node steps the pinocchio engine")
+    """ROS parameters of the plant simulator for ``scenario``: the node steps what the
+    offline runner steps (the same arm, options and engine)."""
     timing = scenario.timing
     return {
         "joint_names": list(scenario.joint_names),
-        "model": scenario.model_kind,
+        **_arm_values(scenario),
         **_model_params(scenario),
         "timing_mode": "lockstep",
         "interface": scenario.interface,
@@ -194,7 +223,7 @@ def computed_torque_values(scenario: Scenario) -> dict[str, Any]:
 def node_values(scenario: Scenario) -> dict[str, dict[str, Any]]:
     """Every node's parameters for ``scenario``, by node name, each in its spec's type."""
     names = scenario.joint_names
-    plant_specs = (model_param(), *plant_params(scenario.model_kind),
+    plant_specs = (model_param(), *plant_params(joint_names=names),
                    *plant_joint_params(len(names)))
     reference_specs = (*reference_params(), *reference_joint_params(names))
     sections = {PLANT_NODE: _file_entries(plant_values(scenario), plant_specs),

@@ -1,7 +1,9 @@
-"""The URDF arms over ROS: the Panda's 7 controller processes, and both arms in one
-process; every run equals the offline one, byte for byte."""
+"""The URDF arms over ROS: the Panda's 7 controller processes, both arms in one process,
+MuJoCo and a URDF path in one process; every run equals the offline one, byte for byte."""
 
 from __future__ import annotations
+
+import json
 
 import pytest
 from numpy.testing import assert_array_equal
@@ -13,6 +15,7 @@ from adaptive_joint_ctrl.core.simulation import simulate
 from adaptive_joint_ctrl.interface.topics import controller_node_name
 from adaptive_joint_ctrl.output.run_files import write_metrics_json, write_timeseries_csv
 from adaptive_joint_ctrl.testing import run_in_one_executor
+from plant_sim.urdf_arm import ARM_CONFIGS, arm_urdf_path
 
 EXACT = ("t", "theta_r", "theta", "thetadot", "effort", "applied_effort", "external_torque",
          "r", "k_i", "k_p", "k_d", "k_f")
@@ -60,3 +63,39 @@ def test_slow_panda_p3_seven_controller_processes_write_the_offline_files(domain
     for file in ("timeseries.csv", "metrics.json"):
         assert (tmp_path / "online" / file).read_bytes() == \
             (tmp_path / "offline" / file).read_bytes(), file
+
+
+PARITY_CASES = {
+    "ur5_p3 on mujoco": ("ur5_p3", {"plant.engine": "mujoco"}),
+    "puma6_p3 on mujoco": ("puma6_p3", {"plant.engine": "mujoco"}),
+    "the panda as a URDF path": ("panda_p3", {
+        "plant.model": str(arm_urdf_path("panda")),
+        "plant.locked_joints": dict(ARM_CONFIGS["panda"].locked_joints),
+        "plant.armature": 0.1}),
+}
+
+
+@pytest.mark.parametrize("case", PARITY_CASES)
+def test_lockstep_of_mujoco_and_of_a_urdf_path_equals_the_offline_run(context, executor,
+                                                                       tmp_path, case):
+    """0.3 s of each in one process: the plant node steps the offline runner's arm on its
+    engine (params_files.plant_values), and both runs' files are the same bytes, their
+    metrics naming the engine."""
+    name, overrides = PARITY_CASES[case]
+    scenario = load_scenario(name, {"timing.duration_s": 0.3, **overrides})
+    offline = simulate(scenario)
+    nodes, collector, online = run_in_one_executor(scenario, context, executor,
+                                                   {"plant_sim": {"extra_subscribers": 1}})
+    plant_model = nodes["plant_sim"].stepper.model
+    assert type(plant_model) is type(scenario.model)
+    assert plant_model.engine == scenario.model.engine
+    assert collector.bad_messages == 0
+    for label, result in (("offline", offline), ("online", online)):
+        (tmp_path / label).mkdir()
+        write_timeseries_csv(result, tmp_path / label / "timeseries.csv")
+        write_metrics_json(result, tmp_path / label / "metrics.json")
+    for file in ("timeseries.csv", "metrics.json"):
+        assert (tmp_path / "online" / file).read_bytes() == \
+            (tmp_path / "offline" / file).read_bytes(), file
+    metrics = json.loads((tmp_path / "online" / "metrics.json").read_text())
+    assert metrics["engine"] == scenario.model.engine
