@@ -13,6 +13,7 @@ import pytest
 import yaml
 from numpy.testing import assert_allclose
 
+from adaptive_joint_ctrl.core.controller_specs import load_controller_specs
 from adaptive_joint_ctrl.core.scenario import load_scenario
 from adaptive_joint_ctrl.core.simulation import simulate
 from adaptive_joint_ctrl.output.run_files import metrics_dict
@@ -153,6 +154,27 @@ def test_generated_files_are_up_to_date():
         path = arm_scenarios.SCENARIO_DIR / f"{name}.yaml"
         assert yaml.safe_load(path.read_text(encoding="utf-8")) == \
             arm_scenarios.scenario_raw(name)
+
+
+def test_the_improved_law_takes_the_inertia_rule_on_its_ceilings_too():
+    """On the thesis shoulder (s = 1) the rule gives the variant's own defaults; on an
+    arm, the thesis law's gains of the scenario and both ceilings times s_j."""
+    from adaptive_joint_ctrl.core import gain_scaling
+    from adaptive_joint_ctrl.core.improved import DEFAULT_GAIN_CEILING, DEFAULT_RATE_CEILING
+    shoulder = arm_scenarios.improved_law_gains(load_scenario("sim1_p1"))["shoulder"]
+    assert (shoulder["gain_ceiling"], shoulder["rate_ceiling"]) == (DEFAULT_GAIN_CEILING,
+                                                                    DEFAULT_RATE_CEILING)
+    scenario = load_scenario("panda_p3")
+    gains = arm_scenarios.improved_law_gains(scenario)
+    for name, s in zip(scenario.joint_names, gain_scaling.inertia_scales(scenario)):
+        own = dict(gains[name])
+        assert own.pop("gain_ceiling") == pytest.approx(DEFAULT_GAIN_CEILING * s, rel=5e-3)
+        assert own.pop("rate_ceiling") == pytest.approx(DEFAULT_RATE_CEILING * s, rel=5e-3)
+        assert own == scenario.raw["controller"]["joints"][name]
+    specs = {spec.name: spec for spec in
+             load_controller_specs(model=scenario.model_kind)}
+    assert specs["improved"].type == "improved_adaptive"
+    assert dict(specs["improved"].joints) == gains
 
 
 @pytest.mark.parametrize("kind", ARMS)

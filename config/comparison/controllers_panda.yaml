@@ -2,9 +2,90 @@
 # Controllers of the comparison on Franka Emika Panda (example-robot-data 6.0.0,
 # Pinocchio; fingers locked) (panda_* scenarios), by the rules of core/gain_scaling.py on
 # M_jj(q0), the start pose's inertia with the 3 kg payload, as for the six-joint PUMA 560
-# (controllers_puma560.yaml).
+# (controllers_puma560.yaml); the improved variant with the thesis law's gains and its
+# gain_ceiling and rate_ceiling (0.25 N m, 100 N m/s) times s_j = M_jj(q0) / 13.4 kg m^2.
 controllers:
 - {name: thesis, type: thesis_adaptive, from_scenario: true}
+- name: improved
+  type: improved_adaptive
+  joints:
+    panda_joint1:
+      p2: 8000.0
+      p3: 800.0
+      c0: 0.681
+      c1: 0.681
+      c2: 0.681
+      c3: 0.0681
+      k0: 0.00136
+      f3: {kind: constant, value: 0.00136}
+      gain_ceiling: 0.017
+      rate_ceiling: 6.81
+    panda_joint2:
+      p2: 8000.0
+      p3: 800.0
+      c0: 1.5
+      c1: 1.5
+      c2: 1.5
+      c3: 0.15
+      k0: 0.00299
+      f3: {kind: constant, value: 0.00299}
+      gain_ceiling: 0.0374
+      rate_ceiling: 15.0
+    panda_joint3:
+      p2: 8000.0
+      p3: 800.0
+      c0: 1.05
+      c1: 1.05
+      c2: 1.05
+      c3: 0.105
+      k0: 0.00209
+      f3: {kind: constant, value: 0.00209}
+      gain_ceiling: 0.0262
+      rate_ceiling: 10.5
+    panda_joint4:
+      p2: 8000.0
+      p3: 800.0
+      c0: 1.32
+      c1: 1.32
+      c2: 1.32
+      c3: 0.132
+      k0: 0.00265
+      f3: {kind: constant, value: 0.00265}
+      gain_ceiling: 0.0331
+      rate_ceiling: 13.2
+    panda_joint5:
+      p2: 8000.0
+      p3: 800.0
+      c0: 0.206
+      c1: 0.206
+      c2: 0.206
+      c3: 0.0206
+      k0: 0.000412
+      f3: {kind: constant, value: 0.000412}
+      gain_ceiling: 0.00515
+      rate_ceiling: 2.06
+    panda_joint6:
+      p2: 8000.0
+      p3: 800.0
+      c0: 0.231
+      c1: 0.231
+      c2: 0.231
+      c3: 0.0231
+      k0: 0.000463
+      f3: {kind: constant, value: 0.000463}
+      gain_ceiling: 0.00579
+      rate_ceiling: 2.31
+    panda_joint7:
+      p2: 8000.0
+      p3: 800.0
+      c0: 0.0796
+      c1: 0.0796
+      c2: 0.0796
+      c3: 0.00796
+      k0: 0.000159
+      f3: {kind: constant, value: 0.000159}
+      gain_ceiling: 0.00199
+      rate_ceiling: 0.796
 - name: pid
   type: pid
   joints:

@@ -2,9 +2,79 @@
 # Controllers of the comparison on Universal Robots UR5 (example-robot-data 6.0.0,
 # Pinocchio) (ur5_* scenarios), by the rules of core/gain_scaling.py on M_jj(q0), the
 # start pose's inertia with the 5 kg payload, as for the six-joint PUMA 560
-# (controllers_puma560.yaml).
+# (controllers_puma560.yaml); the improved variant with the thesis law's gains and its
+# gain_ceiling and rate_ceiling (0.25 N m, 100 N m/s) times s_j = M_jj(q0) / 13.4 kg m^2.
 controllers:
 - {name: thesis, type: thesis_adaptive, from_scenario: true}
+- name: improved
+  type: improved_adaptive
+  joints:
+    shoulder_pan_joint:
+      p2: 8000.0
+      p3: 800.0
+      c0: 0.712
+      c1: 0.712
+      c2: 0.712
+      c3: 0.0712
+      k0: 0.00142
+      f3: {kind: constant, value: 0.00142}
+      gain_ceiling: 0.0178
+      rate_ceiling: 7.12
+    shoulder_lift_joint:
+      p2: 8000.0
+      p3: 800.0
+      c0: 6.16
+      c1: 6.16
+      c2: 6.16
+      c3: 0.616
+      k0: 0.0123
+      f3: {kind: constant, value: 0.0123}
+      gain_ceiling: 0.154
+      rate_ceiling: 61.6
+    elbow_joint:
+      p2: 8000.0
+      p3: 800.0
+      c0: 1.59
+      c1: 1.59
+      c2: 1.59
+      c3: 0.159
+      k0: 0.00319
+      f3: {kind: constant, value: 0.00319}
+      gain_ceiling: 0.0398
+      rate_ceiling: 15.9
+    wrist_1_joint:
+      p2: 8000.0
+      p3: 800.0
+      c0: 0.288
+      c1: 0.288
+      c2: 0.288
+      c3: 0.0288
+      k0: 0.000576
+      f3: {kind: constant, value: 0.000576}
+      gain_ceiling: 0.0072
+      rate_ceiling: 2.88
+    wrist_2_joint:
+      p2: 8000.0
+      p3: 800.0
+      c0: 0.289
+      c1: 0.289
+      c2: 0.289
+      c3: 0.0289
+      k0: 0.000578
+      f3: {kind: constant, value: 0.000578}
+      gain_ceiling: 0.00722
+      rate_ceiling: 2.89
+    wrist_3_joint:
+      p2: 8000.0
+      p3: 800.0
+      c0: 0.0874
+      c1: 0.0874
+      c2: 0.0874
+      c3: 0.00874
+      k0: 0.000175
+      f3: {kind: constant, value: 0.000175}
+      gain_ceiling: 0.00218
+      rate_ceiling: 0.874
 - name: pid
   type: pid
   joints:
