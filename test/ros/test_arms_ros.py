@@ -66,7 +66,8 @@ def test_slow_panda_p3_seven_controller_processes_write_the_offline_files(domain
 
 
 PARITY_CASES = {
-    "ur5_p3 on mujoco": ("ur5_p3", {"plant.engine": "mujoco"}),
+    "ur5_p3 on mujoco, its limits on": ("ur5_p3", {"plant.engine": "mujoco",
+                                                   "plant.joint_limits": True}),
     "puma6_p3 on mujoco": ("puma6_p3", {"plant.engine": "mujoco"}),
     "the panda as a URDF path": ("panda_p3", {
         "plant.model": str(arm_urdf_path("panda")),
@@ -89,6 +90,8 @@ def test_lockstep_of_mujoco_and_of_a_urdf_path_equals_the_offline_run(context, e
     plant_model = nodes["plant_sim"].stepper.model
     assert type(plant_model) is type(scenario.model)
     assert plant_model.engine == scenario.model.engine
+    assert getattr(plant_model, "joint_limits", False) == getattr(scenario.model,
+                                                                  "joint_limits", False)
     assert collector.bad_messages == 0
     for label, result in (("offline", offline), ("online", online)):
         (tmp_path / label).mkdir()
