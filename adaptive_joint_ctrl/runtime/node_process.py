@@ -11,6 +11,7 @@ import signal
 import sys
 import threading
 from collections.abc import Callable, Mapping, Sequence
+from contextlib import nullcontext
 from typing import Any
 
 from rclpy.node import Node
@@ -19,7 +20,15 @@ from adaptive_joint_ctrl.interface.parameters import realtime_priority_param
 from adaptive_joint_ctrl.output.exit_status import ExitStatus, combined
 from adaptive_joint_ctrl.runtime import scheduling
 from adaptive_joint_ctrl.runtime.diagnostics import NodeDiagnostics
-from adaptive_joint_ctrl.runtime.params import declare, undeclared_overrides_refusal
+from adaptive_joint_ctrl.runtime.params import (
+    declare,
+    empty_params_file_refusal,
+    first_declare_check,
+    params_files,
+    rcl_init_refusal,
+    undeclared_overrides_refusal,
+    unused_params_files_refusal,
+)
 
 TEAR_DOWN_LIMIT_S = 5.0
 # The backstop of the watchdog thread, which needs the GIL: a tear-down hung in a C call
@@ -37,6 +46,8 @@ STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 # The DDS domain IDs Fast DDS can map to UDP ports (its default port mapping).
 MAX_DOMAIN_ID = 232
 HELP_OPTIONS = ("-h", "--help")
+# rcl's logger: it logs its own line for a command line rcl_init refuses.
+RCL_LOGGER = "rcl"
 
 
 class RefusedConfiguration(Exception):
@@ -86,61 +97,6 @@ def domain_id_refusal(environ: Mapping[str, str] = os.environ) -> str:
         return (f"ROS_DOMAIN_ID={text!r} is not a DDS domain ID: use an integer from 0 to "
                 f"{MAX_DOMAIN_ID}")
     return ""
-
-
-def params_file_problem(args: Sequence[str] | None) -> str:
-    """The first ``--params-file`` of ``args`` that is not a readable params file, in one
-    line that names it (and the line and column of a YAML error); empty if there is none.
-
-    A file that sets nothing (empty, a plain scalar, a section without
-    ``ros__parameters``) is refused too: rcl would take it and start the node on its
-    defaults.
-    """
-    import yaml
-
-    argv = list(sys.argv if args is None else args)
-    files = [argv[i + 1] for i, arg in enumerate(argv[:-1]) if arg == "--params-file"]
-    for path in files:
-        try:
-            with open(path, encoding="utf-8") as stream:
-                content = yaml.safe_load(stream)
-        except OSError as error:
-            return f"params file {path}: {error.strerror}"
-        except UnicodeDecodeError:
-            return f"params file {path}: not a text file (UTF-8 YAML)"
-        except yaml.YAMLError as error:
-            mark = getattr(error, "problem_mark", None)
-            where = f" line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-            problem = getattr(error, "problem", None) or str(error).splitlines()[0]
-            return f"params file {path}:{where}: YAML syntax error: {problem}"
-        problem = params_file_shape_problem(content)
-        if problem:
-            return f"params file {path}: {problem}"
-    return ""
-
-
-def params_file_shape_problem(content: object) -> str:
-    """Why a parsed params file sets no parameter, or ``""``: it must map node names
-    to sections that hold ``ros__parameters``."""
-    if content is None:
-        return "it is empty: it sets no parameter"
-    if not isinstance(content, Mapping) or not content:
-        return ("it must map node names to their ros__parameters "
-                f"(/**/plant_sim: {{ros__parameters: {{...}}}}), got {content!r:.60}")
-    for node, section in content.items():
-        if not _sets_parameters(section):
-            return f"section {node!r} holds no ros__parameters mapping"
-    return ""
-
-
-def _sets_parameters(section: object) -> bool:
-    """A node's section holds ``ros__parameters``; a namespace's (``arm1: {plant_sim:
-    ...}``) holds such sections."""
-    if not isinstance(section, Mapping) or not section:
-        return False
-    if "ros__parameters" in section:
-        return isinstance(section["ros__parameters"], Mapping)
-    return all(_sets_parameters(inner) for inner in section.values())
 
 
 def wants_help(args: Sequence[str] | None) -> bool:
@@ -199,26 +155,38 @@ def run_status(nodes: Sequence[Node]) -> int:
     return status
 
 
-def init_node_process(args: Sequence[str] | None) -> None:
-    """``rclpy.init`` for a node's process, after the checks it would fail on with a
-    long trace: ``ROS_DOMAIN_ID`` and the params files.
+def init_node_process(args: Sequence[str] | None, context: Any = None) -> None:
+    """``rclpy.init`` for a node's process (``context``: the default one if None), after
+    the check it would fail on with a long trace, ``ROS_DOMAIN_ID``, and an empty (0
+    bytes) params file, which rcl would take as one that sets nothing.
+
+    rcl parses each params file here, once, for every node of the process. A file it
+    cannot parse (unreadable, binary, a YAML error, not node sections) is refused in one
+    line that names it; rcl's own error log is held back, so that line is the only one.
 
     Raises
     ------
     ValueError
-        With one line naming the variable, or the file and line.
+        With one line naming the variable, or the file and why (line and column).
     """
     import rclpy
+    from rclpy.logging import LoggingSeverity, get_logger_level, set_logger_level
     from rclpy.signals import SignalHandlerOptions
 
-    refused = domain_id_refusal() or params_file_problem(args)
+    argv = list(sys.argv if args is None else args)
+    refused = domain_id_refusal() or empty_params_file_refusal(argv)
     if refused:
         raise ValueError(refused)
+    level = get_logger_level(RCL_LOGGER)
+    set_logger_level(RCL_LOGGER, LoggingSeverity.FATAL)
     try:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        rclpy.init(args=argv, context=context, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as error:  # noqa: BLE001 - rcl's parse errors are RCLError
-        raise ValueError(f"rclpy.init refused the command line: "
-                         f"{str(error).splitlines()[0]}") from None
+        raise ValueError(rcl_init_refusal(argv, error)) from None
+    finally:
+        # A --log-level for rcl, applied by rclpy.init, stays.
+        if get_logger_level(RCL_LOGGER) == LoggingSeverity.FATAL:
+            set_logger_level(RCL_LOGGER, level)
 
 
 def spin_node(build: Callable[[], Node], args: list[str] | None = None,
@@ -227,24 +195,27 @@ def spin_node(build: Callable[[], Node], args: list[str] | None = None,
     if wants_help(args):
         _answer_help(build, args, parameters)
         return 0
-    return spin_nodes(lambda: [build()], args)
+    return spin_nodes(lambda: [build()], args, one_node=True)
 
 
 def spin_nodes(build: Callable[[], Sequence[Node]], args: list[str] | None = None,
-               parameters: Callable[[], Mapping[str, Sequence[Any]]] = dict) -> int:
+               parameters: Callable[[], Mapping[str, Sequence[Any]]] = dict,
+               one_node: bool = False) -> int:
     """The body of a node process's ``main``: init, build its nodes, spin them on one
     ``EventsExecutor``, shut down in ``finally``.
 
     ``--help`` (``-h``) prints the usage, the docstring of ``build``'s module and the
     parameters of each node (``parameters()``: node name to its specs) and exits 0
-    without starting a node. It declares
-    ``realtime_priority`` on each node (``apply_realtime_priority``). A node that refuses
-    its configuration while it is built (``ValueError``: a parameter, the params file,
-    ``ROS_DOMAIN_ID``) logs why in one line and the process exits with status 2; an
-    exception of a callback later is a bug (a traceback, status 1). SIGINT, SIGTERM and
-    SIGHUP end the spin cleanly, however many arrive (``StopSignals``): status 0, or the
-    failure of a run a node could not complete (``run_status``). ``build`` destroys what
-    it built before it raises.
+    without starting a node. It declares ``realtime_priority`` on each node
+    (``apply_realtime_priority``). A node that refuses its configuration while it is
+    built (``ValueError``: a parameter, the params file, ``ROS_DOMAIN_ID``) logs why in one
+    line and the process exits with status 2, as does a process whose params files set no
+    parameter of any of its nodes (``refuse_unused_params_files``; with ``one_node``,
+    checked at the node's first ``declare``, before it logs anything). An exception of
+    a callback later is a bug (a traceback, status 1). SIGINT, SIGTERM and SIGHUP end the
+    spin cleanly, however many arrive (``StopSignals``): status 0, or the failure of a run
+    a node could not complete (``run_status``). ``build`` destroys what it built before it
+    raises.
     It ends the process itself once the executor existed (see the comment there), so
     call it only as a process's entry point. A tear-down that hangs is abandoned after
     ``TEAR_DOWN_LIMIT_S`` with every thread's stack on stderr (``_bound_tear_down``), or,
@@ -276,7 +247,7 @@ def spin_nodes(build: Callable[[], Sequence[Node]], args: list[str] | None = Non
                      name="tear_down_watchdog", daemon=True).start()
     try:
         try:
-            nodes = list(build())
+            nodes = _build_checked(build, args, one_node)
             apply_realtime_priority(nodes)
             refuse_undeclared_parameters(nodes)
         except ValueError as error:
@@ -355,6 +326,32 @@ def apply_realtime_priority(nodes: Sequence[Node]) -> int:
         if isinstance(diagnostics, NodeDiagnostics):
             diagnostics.set_value("realtime_priority", priority)
     return priority
+
+
+def _build_checked(build: Callable[[], Sequence[Node]], args: Sequence[str] | None,
+                   one_node: bool) -> list[Node]:
+    """``build()``, with the params files refused that set nothing for its nodes."""
+    files = params_files(sys.argv if args is None else args)
+    early = first_declare_check(lambda node: unused_params_files_refusal([node], files))
+    with early if one_node else nullcontext():
+        nodes = list(build())
+    refuse_unused_params_files(nodes, files)
+    return nodes
+
+
+def refuse_unused_params_files(nodes: Sequence[Node], files: Sequence[str]) -> None:
+    """Refuse params ``files`` that set no parameter of any of ``nodes``: rcl takes an
+    empty file, a plain scalar or other nodes' sections, and the nodes would start on
+    their defaults.
+
+    Raises
+    ------
+    ValueError
+        Naming the file, the nodes and why (``unused_params_files_refusal``).
+    """
+    refused = unused_params_files_refusal(nodes, files)
+    if refused:
+        raise ValueError(refused)
 
 
 def refuse_undeclared_parameters(nodes: Sequence[Node]) -> None:
