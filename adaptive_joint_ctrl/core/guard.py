@@ -22,7 +22,7 @@ from dataclasses import dataclass, fields
 from typing import NamedTuple, Protocol
 
 from adaptive_joint_ctrl.core.law import JointSample, LawOutput, LawStep
-from adaptive_joint_ctrl.core.params import ParameterSpec
+from adaptive_joint_ctrl.core.params import ParameterSpec, spec_field
 from adaptive_joint_ctrl.core.reference import ReferenceSample
 
 NON_FINITE = "non_finite"
@@ -204,9 +204,11 @@ class JointLimits:
     no velocity limit: the defaults limit nothing.
     """
 
-    lower: float = 0.0
-    upper: float = 0.0
-    velocity: float = 0.0
+    lower: float = spec_field(0.0, "the URDF's lower position limit, rad: a reference "
+                              "beyond it is refused (lower == upper: none)", -1e3, 1e3)
+    upper: float = spec_field(0.0, "the URDF's upper position limit, rad", -1e3, 1e3)
+    velocity: float = spec_field(0.0, "the URDF's velocity limit, rad/s: a reference faster "
+                                 "is refused (0: none)", 0.0, 1e3)
 
     def __post_init__(self) -> None:
         if self.lower > self.upper or self.velocity < 0.0:

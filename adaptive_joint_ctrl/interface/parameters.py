@@ -18,11 +18,12 @@ from dataclasses import replace
 from typing import Any
 
 from adaptive_joint_ctrl.core.controllers import law_types
-from adaptive_joint_ctrl.core.guard import bounds_specs
+from adaptive_joint_ctrl.core.guard import JointLimits, bounds_specs
 from adaptive_joint_ctrl.core.law import inertia_parameter_specs
 from adaptive_joint_ctrl.core.params import (  # noqa: F401 - specs_by_name: the nodes'
     ParameterSpec,
     specs_by_name,
+    specs_of,
 )
 from adaptive_joint_ctrl.core.sensors import MAX_SENSOR_SEED, VELOCITY_SOURCES
 from adaptive_joint_ctrl.interface.topics import MAX_RECORD_DEPTH, TELEMETRY_DEPTH
@@ -169,8 +170,9 @@ MAX_JITTER = 0.45
 
 
 def state_interface_params() -> tuple[ParameterSpec, ...]:
-    """Where a joint controller's state comes from, and the rules of a hardware stream
-    (runtime/hardware_stamps.py, docs/ros2_control.md)."""
+    """Where a joint controller's state comes from, the rules of a hardware stream
+    (runtime/hardware_stamps.py, docs/ros2_control.md) and the joint's URDF limits (the
+    fields of ``core.guard.JointLimits``)."""
     return (
         ParameterSpec("state_interface", "per_joint", "per_joint: <joint>/joint_state of this "
                       "package's plant; joint_states: a joint_state_broadcaster's joint_states "
@@ -179,12 +181,7 @@ def state_interface_params() -> tuple[ParameterSpec, ...]:
         ParameterSpec("stamp_jitter", DEFAULT_JITTER, "joint_states: a state this close to "
                       "the next control instant, a fraction of control_period, is stepped over "
                       "the nominal period", 0.01, MAX_JITTER, read_only=True),
-        ParameterSpec("limits.lower", 0.0, "the URDF's lower position limit, rad: a reference "
-                      "beyond it is refused (lower == upper: none)", -1e3, 1e3, read_only=True),
-        ParameterSpec("limits.upper", 0.0, "the URDF's upper position limit, rad",
-                      -1e3, 1e3, read_only=True),
-        ParameterSpec("limits.velocity", 0.0, "the URDF's velocity limit, rad/s: a reference "
-                      "faster is refused (0: none)", 0.0, 1e3, read_only=True),
+        *(replace(spec, read_only=True) for spec in specs_of(JointLimits, prefix="limits.")),
     )
 
 

@@ -198,3 +198,19 @@ def test_a_joint_the_arm_does_not_have_is_refused(domain_id):
     assert "joint 'sholder' is not a joint of the arm (did you mean 'shoulder'?)" in \
         done.stderr, done.stderr
     assert "['shoulder', 'elbow']" in done.stderr, done.stderr
+
+
+def test_a_controllers_limits_are_the_fields_of_joint_limits():
+    """limits.* are declared once, on core.guard.JointLimits: the node's specs, the
+    params file and the docs rows come from its fields."""
+    from dataclasses import fields
+
+    from adaptive_joint_ctrl.core.guard import JointLimits
+    from adaptive_joint_ctrl.interface.parameters import controller_params
+
+    limits = {p.name: p for p in controller_params() if p.name.startswith("limits.")}
+    assert list(limits) == [f"limits.{item.name}" for item in fields(JointLimits)]
+    defaults = JointLimits()
+    for name, spec in limits.items():
+        assert spec.read_only and spec.default == getattr(defaults, name[len("limits."):])
+    assert (limits["limits.velocity"].min_value, limits["limits.upper"].max_value) == (0.0, 1e3)
