@@ -70,7 +70,7 @@ class LostControllers:
             self._gone_reference = text
             self._diagnostics.count(REFERENCES_LOST)
             self._diagnostics.error_limited(REFERENCES_LOST, f"{text}: the controllers "
-                                                             "hold its last point")
+                                                             "bring its reference to rest")
         else:
             self._gone_reference = ""
             self._node.get_logger().info(f"{watch.subscription.topic_name} has a live "

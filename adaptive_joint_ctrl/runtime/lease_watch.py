@@ -53,8 +53,7 @@ class LeaseWatch:
         self._node = node
         self._topic = topic.name
         self._on_change = on_change
-        self._alive = 0
-        self._lapsed = 0
+        self._lost = False
         self.gone = ""
         qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
                          liveliness=LivelinessPolicy.AUTOMATIC,
@@ -66,12 +65,17 @@ class LeaseWatch:
 
     @property
     def lost(self) -> bool:
-        """Whether every leased publisher the watch has seen let its lease lapse."""
-        return self._alive == 0 and self._lapsed > 0
+        """Whether every leased publisher the watch has seen let its lease lapse, and none
+        is alive since: a lapsed publisher that leaves the graph later (its participant's
+        lease ran out too) is still gone."""
+        return self._lost
 
     def _on_liveliness(self, status: Any) -> None:
-        was_lost = self.lost
-        self._alive, self._lapsed = status.alive_count, status.not_alive_count
+        was_lost = self._lost
+        if status.alive_count > 0:
+            self._lost = False
+        elif status.not_alive_count > 0:
+            self._lost = True
         if self.lost and not was_lost:
             self.gone = ", ".join(self._leased_publishers()) or f"the publisher of {self._topic}"
         elif not self.lost:

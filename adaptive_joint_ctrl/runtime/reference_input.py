@@ -8,8 +8,9 @@ semantics (``core/trajectory.py``), the newest replacing the older from its firs
   controller started late gets the newest window). A state past the last point of a
   window waits for the next window as long as the stream has a publisher: holding there
   would give the arm another reference than the offline run whenever the generator falls
-  behind the plant. Once the stream has no publisher, the trajectory's last point is held;
-  a generator whose liveliness lease lapsed (killed) counts as none, and is named.
+  behind the plant. Once the stream has no publisher, the reference comes to rest from
+  the stream's last point (``stopped``); a generator whose liveliness lease lapsed
+  (killed) counts as none, and is named.
 - ``~/joint_trajectory`` (a joint controller's; volatile, what ``ros2 topic pub`` sends):
   a trajectory that ends. After its last point the controller holds it.
 
@@ -30,9 +31,10 @@ from rclpy.serialization import deserialize_message
 
 from adaptive_joint_ctrl.core.guard import Refusal
 from adaptive_joint_ctrl.core.reference import ReferenceSample
-from adaptive_joint_ctrl.core.trajectory import Trajectory
+from adaptive_joint_ctrl.core.trajectory import Trajectory, TrajectoryPoint
 from adaptive_joint_ctrl.interface import cdr, conversions, topics
 from adaptive_joint_ctrl.interface.conversions import BadInput
+from adaptive_joint_ctrl.output.exit_status import ExitStatus
 from adaptive_joint_ctrl.runtime.diagnostics import NodeDiagnostics
 from adaptive_joint_ctrl.runtime.endpoints import subscription
 from adaptive_joint_ctrl.runtime.lease_watch import LeaseWatch
@@ -52,6 +54,27 @@ MESSAGE_BYTES = 4096
 # What ``lookup`` answers besides a sample.
 WAIT = "wait"
 MISSING = "missing"
+# A stream that ends mid-motion (no publisher left) comes to rest over this long, s: its
+# last point held at once would be a step in velocity and acceleration, which a law with
+# high gains and acceleration feed-forward answers with a runaway effort within a few
+# periods.
+STOP_S = 0.5
+
+
+def stopped(trajectory: Trajectory, stop_s: float = STOP_S, travel: bool = True
+            ) -> Trajectory:
+    """``trajectory``'s last point brought to rest ``stop_s`` later (s), continuous in
+    position, velocity and acceleration: the minimum-jerk stop, whose free end lies
+    ``v * stop_s / 2 + a * stop_s**2 / 12`` past the last position (rad, from the last
+    point's velocity ``v`` and acceleration ``a``); without ``travel``, back at the last
+    position (where the stop's end would be refused: beyond a joint limit)."""
+    last_ns = trajectory.last_ns
+    last = trajectory.sample(last_ns)
+    rest = last.position
+    if travel:
+        rest += last.velocity * stop_s / 2 + last.acceleration * stop_s ** 2 / 12
+    return Trajectory([TrajectoryPoint(last_ns, *last),
+                       TrajectoryPoint(last_ns + round(stop_s * 1e9), rest, 0.0, 0.0)])
 
 
 class ReferenceInput:
@@ -84,8 +107,10 @@ class ReferenceInput:
         self.joint = joint
         self._check = check
         self.trajectory: Trajectory | None = None
-        # The trajectory started from a measured state by ``lookup``, until ``commit``.
+        # The trajectory started from a measured state (or the stream's, stopped) by
+        # ``lookup``, until ``commit``.
         self._started: Trajectory | None = None
+        self._stopping = False
         self.from_stream = False
         self._node = node
         self._diagnostics = diagnostics
@@ -112,10 +137,16 @@ class ReferenceInput:
         if self._lease.lost:
             self._lease_error = (f"the reference generator {self._lease.gone} is gone (its "
                                  f"liveliness lease on {self._lease.subscription.topic_name} "
-                                 "lapsed): "
-                                 f"{self.joint} holds its reference's last point")
+                                 f"lapsed): {self.joint}'s reference comes to rest after its "
+                                 "last point")
             self._diagnostics.set_error(self._lease_error)
             self._node.get_logger().error(self._lease_error)
+            # The node's process exits NODE_FAILED (README, "Exit statuses"): the run lost
+            # a node, and this joint followed another reference than the run's from then.
+            if getattr(self._node, "run_failure", None) is None:
+                self._node.run_failure = (ExitStatus.NODE_FAILED, (
+                    f"the reference generator {self._lease.gone} was lost: the liveliness "
+                    f"lease on {self._lease.subscription.topic_name} lapsed"))
         else:
             if self._diagnostics.status_fields()[1] == self._lease_error:
                 self._diagnostics.set_error("")
@@ -167,7 +198,7 @@ class ReferenceInput:
             self._diagnostics.bad_input(kind, f"{what} rejected: {error}")
             return
         old = self.trajectory
-        self._started = None
+        self._started, self._stopping = None, False
         if old is None:
             self.trajectory = new
         elif new.first_ns > old.last_ns >= now:
@@ -204,9 +235,10 @@ class ReferenceInput:
         controller resuming after a pause) it restarts from that state and rejoins the
         trajectory ``restart_ns`` later (``Trajectory.restarted_from``), once the stream
         reaches that point: the chunks that come later then extend the restarted
-        trajectory instead of replacing its blend.
+        trajectory instead of replacing its blend. Past the last point of a stream that
+        has no publisher any more, the stream's trajectory comes to rest (``stopped``).
         """
-        self._started = None
+        self._started, self._stopping = None, False
         trajectory = self.trajectory
         if trajectory is None:
             return MISSING
@@ -225,10 +257,28 @@ class ReferenceInput:
                 return WAIT  # the point to rejoin has not come yet
             self._started = trajectory = trajectory.restarted_from(stamp_ns, position,
                                                                    velocity, restart_ns)
+        elif stamp_ns > trajectory.last_ns and self.from_stream:
+            self._started = trajectory = self._stopped(trajectory)
+            self._stopping = True
         return trajectory.sample(stamp_ns)
+
+    def _stopped(self, trajectory: Trajectory) -> Trajectory:
+        """``stopped(trajectory)``, at the last position where its end would be refused."""
+        stop = stopped(trajectory)
+        if self._check is not None and self._check(stop.sample(stop.last_ns)) is not None:
+            return stopped(trajectory, travel=False)
+        return stop
 
     def commit(self) -> None:
         """The step of the last ``lookup`` was answered: a trajectory it started from the
-        measured state is this input's trajectory from now on."""
-        if self._started is not None:
-            self.trajectory, self._started = self._started, None
+        measured state, or the stream's stopped, is this input's trajectory from now on
+        (a stopped stream's is held as a trajectory sent by hand is)."""
+        if self._started is None:
+            return
+        self.trajectory, self._started = self._started, None
+        if self._stopping:
+            self._stopping, self.from_stream = False, False
+            self._node.get_logger().warning(
+                f"{self._stream.topic_name} ended at {self.trajectory.first_ns / 1e9:.6f} s "
+                f"with no publisher left: {self.joint}'s reference comes to rest by "
+                f"{self.trajectory.last_ns / 1e9:.6f} s")

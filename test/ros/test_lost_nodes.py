@@ -30,6 +30,10 @@ ERROR, WARN = ord(conversions.DIAG_ERROR), ord(conversions.DIAG_WARN)
 # The slow motion: on a loaded 2-core machine a realtime sim1_p1 can miss so many
 # deadlines at its start that it diverges (docs/performance.md).
 PARAMS = Path(__file__).resolve().parents[2] / "config" / "params" / "sim1_p3.yaml"
+# How soon after a SIGKILL the plant must name the reference generator gone, s: its
+# stream's liveliness lease (1 s) with room for a loaded machine, half of Fast DDS's
+# participant lease (20 s), which was all that told before.
+LAPSE_SEEN_S = 10.0
 
 
 class Diagnostics(Node):
@@ -140,31 +144,72 @@ def test_a_plant_that_ends_a_run_for_a_lost_controller_exits_node_failed(
         assert elbow.wait(timeout=20) == 0, arm.log("elbow")
 
 
-def test_a_killed_reference_generator_is_named_and_the_run_goes_on_held(
+def test_a_killed_reference_generator_is_named_and_the_run_comes_to_rest(
         domain_id, context, executor, tmp_path):
-    """A SIGKILLed generator stayed in the graph until Fast DDS's 20 s lease ran out: the
-    controllers waited for its next chunk, and the plant ended controller_lost blaming
-    /shoulder_controller, whose status stayed OK. The generator's stream offers a lease of
-    a second: the controllers hold its last point and say the generator is gone, the run
-    goes on, and the plant names the generator. (Whether the held run ends before the
-    lapse is seen, diverged, is the law's: the plant's closing line and exit status name
-    the generator only when the lapse came first.)"""
+    """The issue's case: a SIGKILLed generator stayed in the graph until Fast DDS's 20 s
+    lease ran out, the controllers waited for its next chunk, and the plant ended
+    controller_lost blaming /shoulder_controller, whose status stayed OK. The generator's
+    stream offers a lease of a second: the plant names the generator within a few, the
+    controllers bring the reference to rest from its last point (held at once, it made
+    the law diverge within a few periods, so the run could end before the plant saw the
+    lapse), and the run ends naming the generator; every process left exits non-zero."""
     diagnostics = Diagnostics(context)
     executor.add_node(diagnostics)
-    with Arm(tmp_path, "duration:=8.0", "controller_loss_timeout:=15.0") as arm:
+    with Arm(tmp_path, "duration:=4.0", "controller_loss_timeout:=15.0") as arm:
         assert spin_until(executor, stepping(diagnostics, 300), 60.0), arm.log("plant")
-        arm.processes["generator"].kill()
+        generator = arm.processes["generator"]
+        generator.kill()
+        # Well within the 20 s of Fast DDS's participant lease (and the loss timeout).
         assert spin_until(executor, lambda: "/reference_generator is gone" in diagnostics.value(
-            "plant_sim", "lost_references"), 30.0), diagnostics.status.get("/plant_sim")
+            "plant_sim", "lost_references"), LAPSE_SEEN_S), diagnostics.status.get("/plant_sim")
         assert spin_until(executor, lambda: diagnostics.value(
             "plant_sim", "state") in topics.PLANT_END_STATES, 60.0), arm.log("plant")
-        # Not stalled: the run went on (held, the law's outcome) to its end.
-        assert diagnostics.value("plant_sim", "state") != "controller_lost", arm.log("plant")
-        assert "the reference generator /reference_generator is gone" in arm.log("plant")
-        assert spin_until(executor, lambda: "/reference_generator is gone" in
-                          diagnostics.status.get("/shoulder_controller", (0, "", {}))[1],
-                          10.0), diagnostics.status.get("/shoulder_controller")
-        assert diagnostics.level("shoulder_controller") == ERROR
+        level, message, values = diagnostics.status["/plant_sim"]
+        # Not stalled, not diverged: at rest to the run's end, the generator named.
+        assert values["state"] == topics.PLANT_FINISHED, message
+        assert int(values["final_step"]) == 4000, values
+        assert level == ERROR and "the reference generator /reference_generator is " \
+            "gone" in message and "shoulder_controller" not in message, message
+        for joint in ("shoulder", "elbow"):
+            node = f"{joint}_controller"
+            assert spin_until(executor, lambda node=node: "/reference_generator is gone" in
+                              diagnostics.status.get(f"/{node}", (0, "", {}))[1], 10.0), \
+                diagnostics.status.get(f"/{node}")
+            assert diagnostics.level(node) == ERROR
+            assert f"{joint}'s reference comes to rest by" in arm.log(joint)
+        # The exit statuses (README): the generator's signal, NODE_FAILED for the others.
+        assert generator.wait(timeout=10) == -signal.SIGKILL
+        for name in ("plant", "shoulder", "elbow"):
+            process = arm.processes[name]
+            process.send_signal(signal.SIGINT)
+            assert process.wait(timeout=20) == ExitStatus.NODE_FAILED, arm.log(name)
+            exit_line = [line for line in arm.log(name).splitlines()
+                         if "exit status 3 (NODE_FAILED)" in line]
+            assert exit_line and "/reference_generator" in exit_line[0], arm.log(name)
+        closing = [line for line in arm.log("plant").splitlines()
+                   if "finished 4000 steps" in line]
+        assert "/reference_generator is gone" in closing[0], arm.log("plant")
+
+
+def test_a_lapsed_publisher_that_leaves_the_graph_later_stays_gone(context):
+    """A killed generator's writer, lapsed, leaves the graph once its participant's lease
+    runs out (20 s): the watch saw that as "a live publisher again", and a run longer than
+    that ended without naming the generator. Gone stays gone until a publisher is alive."""
+    from types import SimpleNamespace
+
+    from adaptive_joint_ctrl.runtime.lease_watch import LeaseWatch
+
+    node = Node("watcher", context=context)
+    changes = []
+    watch = LeaseWatch(node, topics.REFERENCE_PRESENCE, lambda: changes.append(watch.lost))
+    seen = []
+    # Alive; lapsed; the lapsed writer removed from the graph; a new publisher alive.
+    for alive, lapsed in ((1, 0), (0, 1), (0, 0), (1, 0)):
+        watch._on_liveliness(SimpleNamespace(alive_count=alive, not_alive_count=lapsed))
+        seen.append(watch.lost)
+    assert seen == [False, True, True, False]
+    assert changes == [True, False]
+    node.destroy_node()
 
 
 def test_realtime_a_killed_controller_gets_the_safe_action_and_a_killed_plant_is_seen(
