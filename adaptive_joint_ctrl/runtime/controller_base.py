@@ -67,7 +67,7 @@ OTHER_KEYS = ("steps", "saturated", "references", "resets", "repeated_answers",
 # messages, or skipped by a pause): the arm was not controlled at those instants.
 LOST_STATES_LIMIT = 0.01
 # While a state waits for the next window of the reference stream: how often to check
-# that the stream still has a publisher (else its last point is held), s.
+# that the stream still has a publisher (else it comes to rest from its last point), s.
 WAIT_CHECK_S = 0.02
 # After a pause (no answered state for more than RESUME_AFTER_S: a stall, a partition,
 # a reactivation; or a first answer stamped later), the references restart from the
@@ -368,7 +368,7 @@ class ControllerNode(LifecycleNode):
 
     def _check_wait(self) -> None:
         """A state waits for the streams' next window; once a stream has no publisher
-        its trajectory's last point is held instead."""
+        its trajectory comes to rest from its last point instead."""
         alive = all(i.stream_alive() for i in self._inputs.values())
         if self.sequencer.pending is None or not alive:
             self.destroy_timer(self._wait_timer)

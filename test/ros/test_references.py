@@ -1,8 +1,8 @@
 """References with joint_trajectory_controller's semantics, through an executor: a
 trajectory sent by hand with the default QoS (positions only, stamp 0 = now, held after
 its end), the generator's stream (latched for a late controller, waited for past its last
-point, held once its publisher is gone), the plant run longer than the reference, and the
-stream's bounded size."""
+point, brought to rest once its publisher is gone), the plant run longer than the
+reference, and the stream's bounded size."""
 
 from __future__ import annotations
 
@@ -93,8 +93,23 @@ def test_a_late_controller_gets_the_latched_stream(context, executor):
         JOINT, 500)
 
 
-def test_past_the_stream_a_state_waits_and_is_held_once_the_stream_is_gone(
+def minimum_jerk_stop(last, stop_s: float, t: float) -> tuple[float, float, float]:
+    """The quartic from ``last`` (position, velocity, acceleration) to rest ``stop_s``
+    later with its end free: the minimum-jerk stop, at ``t`` s after the last point."""
+    q, v, a = last
+    c3, c4 = -2.0 * a / (3.0 * stop_s) - v / stop_s ** 2, (v + a * stop_s / 2) / (2 * stop_s ** 3)
+    return (q + v * t + a * t ** 2 / 2 + c3 * t ** 3 + c4 * t ** 4,
+            v + a * t + 3 * c3 * t ** 2 + 4 * c4 * t ** 3, a + 6 * c3 * t + 12 * c4 * t ** 2)
+
+
+def test_past_the_stream_a_state_waits_and_comes_to_rest_once_the_stream_is_gone(
         context, executor):
+    """Past the stream's last point a state waits while the stream has a publisher; once
+    it has none the reference comes to rest from that point over STOP_S, continuous in
+    position, velocity and acceleration (held at once, the thesis law diverged within a
+    few periods)."""
+    from adaptive_joint_ctrl.runtime.reference_input import STOP_S
+
     controller = shoulder_controller(context)
     harness = ControllerHarness(context)
     for node in (controller, harness):
@@ -112,10 +127,15 @@ def test_past_the_stream_a_state_waits_and_is_held_once_the_stream_is_gone(
     harness.destroy_publisher(harness.ref_pub)
     harness.state(40, -1.0)
     assert spin_until(executor, lambda: len(harness.efforts) == 41, 10.0)
-    assert controller.reference.trajectory.sample(40 * PERIOD_NS) == (
-        REF.sample(0.039).position, 0.0, 0.0)
-    refs = [REF.sample(k * 1e-3) for k in range(40)] + [controller.reference.trajectory.sample(
-        40 * PERIOD_NS)]
+    trajectory = controller.reference.trajectory
+    assert_allclose(trajectory.sample(40 * PERIOD_NS),
+                    minimum_jerk_stop(REF.sample(0.039), STOP_S, 0.001), rtol=0, atol=1e-12)
+    rest_ns = 39 * PERIOD_NS + int(STOP_S * 1e9)
+    assert trajectory.last_ns == rest_ns
+    assert_allclose(trajectory.sample(rest_ns + PERIOD_NS),
+                    (minimum_jerk_stop(REF.sample(0.039), STOP_S, STOP_S)[0], 0.0, 0.0),
+                    rtol=0, atol=1e-12)
+    refs = [REF.sample(k * 1e-3) for k in range(40)] + [trajectory.sample(40 * PERIOD_NS)]
     assert_allclose([e for _, e in harness.efforts],
                     expected(controller, [(-1.0, 0.0, r) for r in refs]), rtol=1e-12,
                     atol=1e-12)
