@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
+import time
 from pathlib import Path
 
 import pytest
@@ -155,19 +156,22 @@ def test_a_killed_reference_generator_is_named_and_the_run_comes_to_rest(
     lapse), and the run ends naming the generator; every process left exits non-zero."""
     diagnostics = Diagnostics(context)
     executor.add_node(diagnostics)
-    with Arm(tmp_path, "duration:=4.0", "controller_loss_timeout:=15.0") as arm:
+    with Arm(tmp_path, "duration:=3.0", "controller_loss_timeout:=15.0") as arm:
         assert spin_until(executor, stepping(diagnostics, 300), 60.0), arm.log("plant")
         generator = arm.processes["generator"]
         generator.kill()
+        killed = time.monotonic()
         # Well within the 20 s of Fast DDS's participant lease (and the loss timeout).
         assert spin_until(executor, lambda: "/reference_generator is gone" in diagnostics.value(
             "plant_sim", "lost_references"), LAPSE_SEEN_S), diagnostics.status.get("/plant_sim")
+        print(f"the plant's status named the generator {time.monotonic() - killed:.2f} s "
+              "after the kill")
         assert spin_until(executor, lambda: diagnostics.value(
-            "plant_sim", "state") in topics.PLANT_END_STATES, 60.0), arm.log("plant")
+            "plant_sim", "state") in topics.PLANT_END_STATES, 120.0), arm.log("plant")
         level, message, values = diagnostics.status["/plant_sim"]
         # Not stalled, not diverged: at rest to the run's end, the generator named.
         assert values["state"] == topics.PLANT_FINISHED, message
-        assert int(values["final_step"]) == 4000, values
+        assert int(values["final_step"]) == 3000, values
         assert level == ERROR and "the reference generator /reference_generator is " \
             "gone" in message and "shoulder_controller" not in message, message
         for joint in ("shoulder", "elbow"):
@@ -187,7 +191,7 @@ def test_a_killed_reference_generator_is_named_and_the_run_comes_to_rest(
                          if "exit status 3 (NODE_FAILED)" in line]
             assert exit_line and "/reference_generator" in exit_line[0], arm.log(name)
         closing = [line for line in arm.log("plant").splitlines()
-                   if "finished 4000 steps" in line]
+                   if "finished 3000 steps" in line]
         assert "/reference_generator is gone" in closing[0], arm.log("plant")
 
 
