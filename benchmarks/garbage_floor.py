@@ -20,8 +20,11 @@ on an ``EventsExecutor``, with one of two callbacks, interleaved round by round:
 
 The figure is the subscriber process's CPU time (every thread: the executor's and Fast
 DDS's) from its first message to its last, less its idle rate, per message taken; and
-``1e6 / that`` messages a second fill one core. Prints ``key=value`` lines per run and the
-medians; no assertions (docs/reliability.md says what a flood does to a run).
+``1e6 / that`` messages a second fill one core. A run whose subscriber took fewer than it
+was sent (``taken`` < ``sent``: its queue of 10 overflowed) counts the receiving of the
+dropped ones in the cost of those taken: choose a ``--rate`` it keeps up with. Prints
+``key=value`` lines per run and the medians; no assertions (docs/reliability.md says what
+a flood does to a run).
 """
 
 from __future__ import annotations
@@ -145,6 +148,12 @@ def run_once(node, publisher, mode: str, rate: float, seconds: float) -> dict[st
     return values
 
 
+def _summary(mode: str, values: list[float]) -> str:
+    median = statistics.median(values)
+    return (f"median mode={mode} cpu_us_per_msg={median:.1f} "
+            f"fills_one_core_at_msgs_per_s={1e6 / median:.0f} runs={len(values)}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=3)
@@ -176,9 +185,7 @@ def main() -> None:
         rclpy.shutdown()
     for mode, values in costs.items():
         if values:
-            median = statistics.median(values)
-            print(f"median mode={mode} cpu_us_per_msg={median:.1f} "
-                  f"fills_one_core_at_msgs_per_s={1e6 / median:.0f} runs={len(values)}")
+            print(_summary(mode, values))
 
 
 if __name__ == "__main__":
