@@ -33,6 +33,16 @@ def test_node_overhead_runs_and_prints_every_figure(domain_id):
     assert any(line.startswith("controller step, hot: joint_controller ") for line in lines)
 
 
+def test_garbage_floor_runs_and_prints_both_figures(domain_id):
+    proc = subprocess.run([sys.executable, str(BENCHMARKS / "garbage_floor.py"), "--rounds",
+                           "1", "--rate", "500", "--seconds", "1"], capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    medians = [line for line in proc.stdout.splitlines() if line.startswith("median ")]
+    assert [line.split()[1] for line in medians] == ["mode=empty", "mode=reader"], proc.stdout
+    assert all("fills_one_core_at_msgs_per_s=" in line for line in medians)
+
+
 def test_the_bare_plant_steps_on_answers_to_its_current_step_only(context):
     """A repeated answer to a resent state (the bare transport resends as plant_sim does)
     must not count for the next step."""
