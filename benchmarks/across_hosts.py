@@ -5,7 +5,9 @@ delay added to the controllers' links, for the thesis law and the improved varia
     .venv/bin/python benchmarks/across_hosts.py [--rounds 3] [--steps 1000]
         [--lockstep-only | --realtime-only]
 
-Prints figures and ratios (no assertions): docs/deployment.md. Needs root (network
+Prints figures and ratios (no assertions); with ``--update-doc``, the lockstep part's
+record (``benchmarks/results/across_hosts_lockstep.json``) and its block of
+docs/performance.md. Needs root (network
 namespaces; nftables for the loss; SCHED_FIFO for the realtime part), and says so and
 exits 0 where it has neither.
 
@@ -36,6 +38,7 @@ import time
 from pathlib import Path
 
 import yaml
+from performance_tables import command_line, run_started, write_record
 
 from adaptive_joint_ctrl.bringup.supervision import executable
 from adaptive_joint_ctrl.core.scenario import load_scenario
@@ -111,13 +114,15 @@ def lockstep_run(condition: str, steps: int, work: Path) -> tuple[float | None, 
     return float(match.group(1)), note
 
 
-def lockstep_part(rounds: int, steps: int, work: Path, with_loss: bool) -> None:
+def lockstep_part(rounds: int, steps: int, work: Path, with_loss: bool) -> dict[str, object]:
+    """Every condition's runs, interleaved round by round; returns the record's figures."""
     conditions = ["one host", "hosts", "hosts, 1 ms delay"]
     if with_loss:
         conditions[2:2] = ["hosts, 2 % loss"]
         conditions.append("hosts, 2 % loss, 1 ms delay")
     figures: dict[str, list[float]] = {c: [] for c in conditions}
     ratios: dict[str, list[float]] = {c: [] for c in conditions}
+    dropped: list[int] = []
     print(f"lockstep sim1_p1, {steps} steps, no bag; plant steps per wall second")
     for index in range(rounds):
         this_round = {}
@@ -129,6 +134,8 @@ def lockstep_part(rounds: int, steps: int, work: Path, with_loss: bool) -> None:
                   flush=True)
             if rate is not None:
                 figures[condition].append(rate)
+            if note.endswith("packets dropped"):
+                dropped.append(int(note.split()[0]))
         base = this_round.get("hosts")
         for condition, rate in this_round.items():
             if base and rate:
@@ -143,6 +150,9 @@ def lockstep_part(rounds: int, steps: int, work: Path, with_loss: bool) -> None:
                   f"({min(per_round):.2f}-{max(per_round):.2f})")
         else:
             print(f"  {condition}: every run failed")
+    return {"rounds": rounds, "steps": steps, "packets_dropped": dropped,
+            "conditions": [{"condition": c, "steps_per_s": figures[c], "ratio": ratios[c],
+                            "reference": c == "hosts"} for c in conditions if figures[c]]}
 
 
 def relay_round_trip_ms(delay_s: float) -> tuple[float, float]:
@@ -237,7 +247,12 @@ def main() -> int:
     parts = parser.add_mutually_exclusive_group()
     parts.add_argument("--lockstep-only", action="store_true")
     parts.add_argument("--realtime-only", action="store_true")
+    parser.add_argument("--update-doc", action="store_true",
+                        help="write the lockstep part's record, "
+                        "benchmarks/results/across_hosts_lockstep.json, and its block of "
+                        "docs/performance.md")
     args = parser.parse_args()
+    started = run_started()
     reason = unavailable_reason()
     if reason:
         print(f"across_hosts: skipped: {reason}")
@@ -247,7 +262,10 @@ def main() -> int:
     with tempfile.TemporaryDirectory(prefix="across_hosts_") as tmp:
         work = Path(tmp)
         if not args.realtime_only:
-            lockstep_part(args.rounds, args.steps, work, not nft_missing_reason())
+            figures = lockstep_part(args.rounds, args.steps, work, not nft_missing_reason())
+            if args.update_doc and figures["conditions"]:
+                write_record("across_hosts_lockstep", command_line("across_hosts.py"),
+                             started, figures)
         if not args.lockstep_only:
             realtime_part(work)
     return 0

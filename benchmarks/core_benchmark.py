@@ -16,17 +16,20 @@ Usage::
     .venv/bin/python benchmarks/core_benchmark.py [--repeats 5] [--scenario sim4_all]
 
 Per-call timings include the cost of two ``time.perf_counter_ns`` calls, which is printed
-too so it can be subtracted by eye.
+too so it can be subtracted by eye. ``--update-doc`` writes the figures as
+``benchmarks/results/core.json`` and the block of docs/performance.md that reads it.
 """
 
 from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 import time
 from collections.abc import Callable, Sequence
 
 import numpy as np
+from performance_tables import command_line, run_started, write_record
 
 from adaptive_joint_ctrl.core.law import AdaptiveJointLaw
 from adaptive_joint_ctrl.core.scenario import Scenario, load_scenario
@@ -139,7 +142,11 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--scenario", default="sim4_all")
     parser.add_argument("--repeats", type=int, default=5,
                         help="runs per figure; the best is reported (default 5)")
+    parser.add_argument("--update-doc", action="store_true",
+                        help="write benchmarks/results/core.json and its block of "
+                        "docs/performance.md")
     args = parser.parse_args(argv)
+    started = run_started()
     scenario = load_scenario(args.scenario)
     timing = scenario.timing
     wall, cpu = time_simulate(scenario, args.repeats)
@@ -160,7 +167,17 @@ def main(argv: Sequence[str] | None = None) -> None:
     period_us = timing.control_period_s * 1e6
     print(f"one offline step uses {rows[0][1][1] / period_us:.1%} (p50) and "
           f"{rows[0][1][2] / period_us:.1%} (p99) of a {period_us:g} us control period")
-    print(f"timer overhead (included above): {timer_overhead_us():.2f} us per sample")
+    overhead = timer_overhead_us()
+    print(f"timer overhead (included above): {overhead:.2f} us per sample")
+    if args.update_doc:
+        write_record("core", command_line("core_benchmark.py", list(argv or sys.argv[1:])),
+                     started,
+                     {"scenario": scenario.name, "steps": timing.n_steps,
+                      "repeats": args.repeats, "wall_s": wall, "cpu_s": cpu,
+                      "simulated_s_per_wall_s": timing.duration_s / wall,
+                      "calls": [{"label": label, "mean": mean, "p50": p50, "p99": p99}
+                                for label, (mean, p50, p99) in rows],
+                      "timer_overhead_us": overhead})
 
 
 if __name__ == "__main__":

@@ -1,7 +1,8 @@
 """The joints part of ``ros_lockstep_benchmark.py``: throughput and realtime misses against
 the number of joints (2, 6, 7), each beside the serialized bare transport, where a
-composed step's CPU goes, the closing lines and the generated table of
-docs/performance.md. Run it through ``ros_lockstep_benchmark.py --joints-only``.
+composed step's CPU goes and the closing lines; with ``--update-doc``, the record
+``benchmarks/results/joints.json`` and the page's joints block. Run it through
+``ros_lockstep_benchmark.py --joints-only``.
 """
 
 from __future__ import annotations
@@ -9,11 +10,10 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
-import sys
 import time
 
+from performance_tables import command_line, joints_rows, run_started, write_record
 from ros_lockstep_benchmark import (
-    HERE,
     alone,
     bare_limit,
     offline_split,
@@ -21,13 +21,10 @@ from ros_lockstep_benchmark import (
 )
 
 from adaptive_joint_ctrl.core.scenario import load_scenario
-from adaptive_joint_ctrl.tools.compare_cli import replace_generated_block
 
 # sim4_all's disturbances and gains diverge when misses hold efforts (as sim1_p1's do,
 # docs/comparison.md): the two-link arm runs realtime on sim1_p3, the same arm and joints.
 REALTIME_SCENARIO = {"sim4_all": "sim1_p3"}
-JOINTS_DOC = HERE.parent / "docs" / "performance.md"
-JOINTS_BLOCK = "joints"
 
 
 def arm_processes(name: str, n_steps: int, joints: list[str]) -> dict[str, float]:
@@ -133,36 +130,36 @@ def joints_closing_lines(figures: dict) -> list[str]:
             f"{default} (default)"]
 
 
+def arm_summary(figures: dict) -> dict[str, object]:
+    """One arm's row of the joints table as data (a record's ``arms`` entry): medians
+    and ranges of the rounds, the cost per joint-step and its parts, us."""
+    n, composed = figures["joints"], figures["composed"]
+    ratios = [a / b for a, b in zip(composed["steps"], composed["floor"])]
+    summary: dict[str, object] = {
+        "name": figures["name"], "joints": n, "realtime_scenario": figures["realtime_scenario"],
+        "steps_per_s": statistics.median(composed["steps"]),
+        "ratio": {"median": statistics.median(ratios), "min": min(ratios), "max": max(ratios)},
+        "cpu_per_joint_step_us": {k: v / n for k, v in cost_split(figures).items()},
+        "rounds": composed}
+    for priority, rates in figures["realtime"].items():
+        if rates["composed"]:
+            key = "miss_rate_fifo" if priority else "miss_rate_default"
+            summary[key] = statistics.median(rates["composed"])
+    proc = figures.get("processes")
+    if proc:
+        summary["processes"] = {"steps_per_s": proc["steps_per_wall_s"],
+                                "serialized_ratio": proc["steps_per_wall_s"] / proc["serialized"],
+                                "bare_steps_per_s": proc["bare"],
+                                "serialized_steps_per_s": proc["serialized"]}
+    return summary
+
+
 def joints_table(arms: list[dict], command: str, load: tuple[str, str]) -> str:
-    """The generated table of docs/performance.md: the cost per joint-step against the
-    number of joints, with the command and the load it ran under."""
+    """The joints block of docs/performance.md for ``arms`` (as ``joint_figures`` gives
+    them), with the command and the load it ran under."""
     lines = [f"`{command}` on {time.strftime('%Y-%m-%d', time.gmtime())}, {os.cpu_count()} "
              f"cores, load average {load[0]} at the start and {load[1]} at the end.", "",
-             "Cost per joint-step (us) against the number of joints: a composed step's CPU "
-             "(the median of the rounds) over the number of joints, and its parts.", "",
-             "| joints | arm | composed steps/s, median | ratio to the serialized bare "
-             "transport, median (range) | CPU per joint-step | messages | dynamics | laws | "
-             "the nodes' other work | realtime 1 kHz miss rate, median: SCHED_FIFO / default "
-             "| a process per node: steps/s, ratio to its serialized bare transport |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
-    for arm in arms:
-        n, composed = arm["joints"], arm["composed"]
-        ratios = [a / b for a, b in zip(composed["steps"], composed["floor"])]
-        split = {k: v / n for k, v in cost_split(arm).items()}
-        rates = {p: statistics.median(r["composed"]) for p, r in arm["realtime"].items()
-                 if r["composed"]}
-        fifo = next((f"{r:.4f}" for p, r in rates.items() if p), "-")
-        default = f"{rates[0]:.4f}" if 0 in rates else "-"
-        if arm["realtime_scenario"] != arm["name"]:
-            default += f" (`{arm['realtime_scenario']}`)"
-        proc = arm.get("processes")
-        procs = (f"{proc['steps_per_wall_s']:.0f}, "
-                 f"{proc['steps_per_wall_s'] / proc['serialized']:.2f}" if proc else "-")
-        lines.append(
-            f"| {n} | `{arm['name']}` | {statistics.median(composed['steps']):.0f} | "
-            f"{statistics.median(ratios):.2f} ({min(ratios):.2f}-{max(ratios):.2f}) | "
-            f"{split['cpu']:.0f} | {split['messages']:.0f} | {split['dynamics']:.0f} | "
-            f"{split['laws']:.0f} | {split['other']:.0f} | {fifo} / {default} | {procs} |")
+             *joints_rows([arm_summary(arm) for arm in arms])]
     return "\n".join(lines)
 
 
@@ -173,9 +170,9 @@ def joint_scaling(args: argparse.Namespace, priorities: list[int]) -> list[str]:
     realtime in ``args.composed_realtime_runs`` runs of ``args.composed_realtime_s``; where
     a composed step's CPU goes (messages: the serialized bare transport's CPU per step;
     plant dynamics and laws timed offline, hot; the rest: the nodes' own Python and what
-    cold caches add). Returns the closing lines; writes the table into
-    docs/performance.md with ``args.update_doc``."""
-    load_start = f"{os.getloadavg()[0]:.1f}"
+    cold caches add). Returns the closing lines; with ``args.update_doc`` writes the record
+    ``joints`` and the blocks of docs/performance.md that read it."""
+    started = run_started()
     arms = []
     for name in args.arms.split(","):
         arm = joint_figures(name, args.rounds, args.steps, args.composed_realtime_runs,
@@ -194,12 +191,10 @@ def joint_scaling(args: argparse.Namespace, priorities: list[int]) -> list[str]:
               f"{split['laws']:.0f} us (offline, hot), the nodes' other work and cold caches "
               f"{split['other']:.0f} us", flush=True)
         arms.append(arm)
-    table = joints_table(arms, "benchmarks/ros_lockstep_benchmark.py " + " ".join(sys.argv[1:]),
-                         (load_start, f"{os.getloadavg()[0]:.1f}"))
-    print(table, flush=True)
+    command = command_line("ros_lockstep_benchmark.py")
+    print(joints_table(arms, command, (str(started["load_average"]["start"]),
+                                       f"{os.getloadavg()[0]:.1f}")), flush=True)
     if args.update_doc:
-        text = JOINTS_DOC.read_text(encoding="utf-8")
-        JOINTS_DOC.write_text(replace_generated_block(text, JOINTS_BLOCK, table),
-                              encoding="utf-8")
-        print(f"updated block {JOINTS_BLOCK} of {JOINTS_DOC}", flush=True)
+        write_record("joints", command, started,
+                     {"arms": [arm_summary(arm) for arm in arms]})
     return [line for arm in arms for line in joints_closing_lines(arm)]

@@ -18,9 +18,10 @@ bare nodes with plain rclpy messages and with the nodes' serialized wire:
   against ``BareController``, one step = one state answered with an effort and a
   controller state.
 
-Prints the best of ``--repeats`` in us per step and what the node adds (no assertions;
-docs/performance.md). In place, loaded, the same Python costs several times more: its
-caches are cold there.
+Prints the best of ``--repeats`` in us per step and what the node adds (no assertions);
+with ``--update-doc``, writes them as ``benchmarks/results/node_overhead.json`` and the
+block of docs/performance.md that reads it. In place, loaded, the same Python costs
+several times more: its caches are cold there.
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ from rclpy.node import Node
 from rclpy.serialization import serialize_message
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from performance_tables import command_line, run_started, write_record  # noqa: E402
 from ros_bare_transport import (  # noqa: E402
     BareController,
     BarePlant,
@@ -157,12 +159,16 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=20000)
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--update-doc", action="store_true",
+                        help="write benchmarks/results/node_overhead.json and its block of "
+                        "docs/performance.md")
     args = parser.parse_args()
     if args.steps * (args.repeats + 1) >= SCENARIO_S * 1000:
         parser.error(f"--steps x (--repeats + 1) must stay below the run's "
                      f"{SCENARIO_S * 1000:.0f} steps")
     os.environ.setdefault("ROS_DOMAIN_ID", "223")
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    started, steps_figures = run_started(), []
     context = Context()
     rclpy.init(context=context)
     try:
@@ -176,8 +182,15 @@ def main() -> None:
                   f"serialized {bare_us['serialized']:.1f} us; the node adds "
                   f"{node_us - bare_us['plain']:.1f} us per step "
                   f"({node_us - bare_us['serialized']:.1f} over the serialized)", flush=True)
+            steps_figures.append({"label": label, "node_us": node_us,
+                                  "bare_us": bare_us["plain"],
+                                  "serialized_us": bare_us["serialized"]})
     finally:
         rclpy.try_shutdown(context=context)
+    if args.update_doc:
+        write_record("node_overhead", command_line("node_overhead.py"), started,
+                     {"calls_per_repeat": args.steps, "repeats": args.repeats,
+                      "steps": steps_figures})
 
 
 if __name__ == "__main__":

@@ -2,7 +2,9 @@
 
     .venv/bin/python benchmarks/platform_floor.py
 
-Prints (no assertions; see docs/performance.md):
+Prints (no assertions; with ``--update-doc`` also writes them as
+``benchmarks/results/platform_floor.json`` and the block of docs/performance.md that
+reads it):
 
 - the round trip of one byte over two pipes between two processes (two wake-ups, no
   Python or DDS work to speak of);
@@ -23,12 +25,14 @@ Its echo role, started by it: ``platform_floor.py echo NAME``.
 
 from __future__ import annotations
 
+import argparse
 import os
 import subprocess
 import sys
 import time
 
 import numpy as np
+from performance_tables import command_line, run_started, write_record
 
 from adaptive_joint_ctrl.runtime import scheduling
 
@@ -194,37 +198,53 @@ def smallest_loop(n_echoes: int, period_s: float | None) -> dict[str, float]:
             "trip_p99": float(np.percentile(trip, 99)), "trip_max": float(trip.max())}
 
 
-def print_loop(label: str, f: dict[str, float], realtime: bool) -> None:
+def print_loop(label: str, f: dict[str, float], realtime: bool) -> dict[str, object]:
+    """Print one loop's figures; returns them as a record's ``loops`` entry."""
     rate = (f"tick miss rate {f['miss_rate']:.4f}" if realtime
             else f"{f['samples_per_s']:.0f} round trips/s")
     print(f"smallest rclpy loop, {label}: {rate}; hop p50/p99 {f['hop_p50']:.0f}/"
           f"{f['hop_p99']:.0f} us; round trip p50/p99/max {f['trip_p50']:.0f}/"
           f"{f['trip_p99']:.0f}/{f['trip_max']:.0f} us")
+    return {"label": label, "realtime": realtime, **f}
 
 
 def main() -> None:
     if sys.argv[1:2] == ["echo"]:
         run_echo(sys.argv[2])
         return
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--update-doc", action="store_true",
+                        help="write benchmarks/results/platform_floor.json and its block of "
+                        "docs/performance.md")
+    args = parser.parse_args()
     os.environ.setdefault("ROS_DOMAIN_ID", "221")
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()}")
+    started = run_started()
     wall, cpu = pipe_round_trip_us()
     print(f"pipe round trip between two processes: {wall:.1f} us wall, {cpu:.1f} us CPU "
           f"of the initiating process")
     rate, per_tick = empty_timer_cpu_us()
     print(f"empty 1 kHz rclpy timer (EventsExecutor): {rate:.0f} ticks/s, {per_tick:.0f} us "
           f"of process CPU per tick")
+    loops = []
     for n_echoes in (1, 2):
         label = f"{n_echoes} echo process{'es' if n_echoes > 1 else ''}"
-        print_loop(f"lockstep, {label}", smallest_loop(n_echoes, None), False)
-        print_loop(f"1 kHz timer, {label}", smallest_loop(n_echoes, 0.001), True)
+        loops.append(print_loop(f"lockstep, {label}", smallest_loop(n_echoes, None), False))
+        loops.append(print_loop(f"1 kHz timer, {label}", smallest_loop(n_echoes, 0.001),
+                                True))
     try:
         with scheduling.fifo_priority(50):
             fifo_loop = smallest_loop(2, 0.001)
-        print_loop("1 kHz timer, 2 echo processes, SCHED_FIFO 50", fifo_loop, True)
+        loops.append(print_loop("1 kHz timer, 2 echo processes, SCHED_FIFO 50", fifo_loop,
+                                True))
     except ValueError as refused:  # the kernel's refusal, with what grants it
         print(f"smallest rclpy loop under SCHED_FIFO: skipped ({refused})")
+    if args.update_doc:
+        write_record("platform_floor", command_line("platform_floor.py"), started,
+                     {"pipe_us": {"wall": wall, "cpu": cpu},
+                      "timer": {"ticks_per_s": rate, "cpu_us_per_tick": per_tick},
+                      "loops": loops})
 
 
 if __name__ == "__main__":

@@ -8,7 +8,9 @@ from its bytes (``cdr.ReferenceChunkReader``), parsing it
 what was passed (``ReferenceInput.take``'s stream path), beside deserializing it as rclpy
 does for a plain subscription. Prints the best of ``--repeats``
 runs of ``--chunks`` chunks; run ``--chunk-points`` 20 (the default chunk) and, for the
-scale, 1000 (the whole-run message of a 1 s reference before the rolling horizon)::
+scale, 1000 (the whole-run message of a 1 s reference before the rolling horizon);
+``--update-doc`` writes the figures as ``benchmarks/results/reference_stream.json`` and
+the block of docs/performance.md that reads it::
 
     .venv/bin/python benchmarks/reference_stream.py --chunk-points 20
 """
@@ -18,6 +20,7 @@ from __future__ import annotations
 import argparse
 import time
 
+from performance_tables import command_line, run_started, write_record
 from rclpy.serialization import deserialize_message, serialize_message
 
 from adaptive_joint_ctrl.core.reference import CycloidReference
@@ -48,17 +51,28 @@ def main() -> None:
     parser.add_argument("--chunk-points", type=int, default=20)
     parser.add_argument("--chunks", type=int, default=100)
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--update-doc", action="store_true",
+                        help="write benchmarks/results/reference_stream.json and its block "
+                        "of docs/performance.md")
     args = parser.parse_args()
+    started, rows = run_started(), []
     source = CycloidReference(-1.0, 0.0, 1.0)
     n, size = args.chunks, args.chunk_points
-    data = [serialize_message(chunk_message(source, i * size, size)) for i in range(n)]
     buffer = cdr.ReferenceChunkBuffer("shoulder", size)
+
+    def write_chunk(i: int) -> bytes:
+        steps = range(i * size, (i + 1) * size)
+        times = [k * PERIOD_NS for k in steps]
+        return buffer.fill(times[0], times, [source.sample(k * 1e-3) for k in steps])
 
     def generate() -> None:
         for i in range(n):
-            steps = range(i * size, (i + 1) * size)
-            times = [k * PERIOD_NS for k in steps]
-            buffer.fill(times[0], times, [source.sample(k * 1e-3) for k in steps])
+            write_chunk(i)
+
+    # The controller takes what the generator publishes: the buffer's bytes (a plain
+    # rclpy node's serialized message has another layout, which the reader hands to rclpy).
+    data = [bytes(write_chunk(i)) for i in range(n)]
+    plain = [serialize_message(chunk_message(source, i * size, size)) for i in range(n)]
 
     def build_messages() -> None:
         for i in range(n):
@@ -81,7 +95,7 @@ def main() -> None:
             reader.read(raw)
 
     def deserialize_only() -> None:
-        for raw in data:
+        for raw in plain:
             deserialize_message(raw, JointTrajectory)
 
     for label, run in (("generator: sample and write the CDR", generate),
@@ -92,6 +106,12 @@ def main() -> None:
         total = best_us(run, args.repeats)
         print(f"{label}: {total / n:.0f} us per chunk of {size} points, "
               f"{total / (n * size):.1f} us per point")
+        rows.append({"label": label, "us_per_chunk": total / n,
+                     "us_per_point": total / (n * size)})
+    if args.update_doc:
+        write_record("reference_stream", command_line("reference_stream.py"), started,
+                     {"chunk_points": size, "chunks": n, "repeats": args.repeats,
+                      "rows": rows})
 
 
 if __name__ == "__main__":

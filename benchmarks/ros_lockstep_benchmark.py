@@ -11,7 +11,7 @@ callbacks) measured in the same run:
   seven-joint Panda ``panda_p3``): lockstep one process per node and composed, realtime
   composed at 1 kHz, each beside the bare transport with as many controllers, where a
   composed step's CPU goes (plant dynamics, laws, messages), and the table of the cost
-  per joint-step that ``--update-doc`` writes into docs/performance.md;
+  per joint-step;
 - the controller's compute time per step outside ROS.
 
 The bare transport publishes and takes plain rclpy message objects; each lockstep part
@@ -24,7 +24,9 @@ message layer's cost taken out as the nodes take it out, and gives the ratio aga
     .venv/bin/python benchmarks/ros_lockstep_benchmark.py --joints-only --rounds 1 --runs 1 \\
         --seconds 2     # a short check
 
-Prints figures and ratios (no assertions): see docs/performance.md. Its last lines are the
+Prints figures and ratios (no assertions). With ``--update-doc`` each part that ran writes
+its record, ``benchmarks/results/<part>.json`` (``lockstep``, ``realtime``, ``composed``,
+``joints``), and the blocks of docs/performance.md that read it. Its last lines are the
 composed lockstep figure and, with the joints part, two lines per arm size. It uses its own
 ROS_DOMAIN_ID (default 222) on localhost.
 """
@@ -44,6 +46,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from performance_tables import command_line, run_started, write_record
 
 from adaptive_joint_ctrl.bringup.run import BringUp
 from adaptive_joint_ctrl.bringup.supervision import (
@@ -225,10 +228,12 @@ def law_compute_us(n_steps: int = 3000, repeats: int = 5, evict: bool = False
     return timings[len(timings) // 2] / 1e3, timings[int(0.99 * len(timings))] / 1e3
 
 
-def lockstep_rounds(rounds: int, n_steps: int, joints: list[str]) -> None:
+def lockstep_rounds(rounds: int, n_steps: int, joints: list[str]) -> dict[str, object]:
     """Each round runs the bare transport before and after the system (A-B-A): the
-    machine's speed drifts within minutes, and the mean of the two brackets the run."""
+    machine's speed drifts within minutes, and the mean of the two brackets the run.
+    Returns the record's figures, one value per round (empty if every round failed)."""
     system, bare, floor, bringup = [], [], [], []
+    plant_cpu, bare_cpu_per_round = [], []
     for round_ in range(rounds):
         bare_run = bare_limit(n_steps, joints)
         try:
@@ -242,6 +247,8 @@ def lockstep_rounds(rounds: int, n_steps: int, joints: list[str]) -> None:
         bare.append(0.5 * (bare_run["steps_per_wall_s"] + bare_after["steps_per_wall_s"]))
         bare_cpu = 0.5 * (bare_run["process_cpu_us_per_step"]
                           + bare_after["process_cpu_us_per_step"])
+        plant_cpu.append(run["process_cpu_us_per_step"])
+        bare_cpu_per_round.append(bare_cpu)
         diag = system_run("sim4_all", n_steps / 1000.0, "lockstep")
         bringup.append(float(diag["steps_per_wall_s"]))
         print(f"round {round_ + 1}: processes {system[-1]:.0f} steps/s, bare transport "
@@ -253,7 +260,7 @@ def lockstep_rounds(rounds: int, n_steps: int, joints: list[str]) -> None:
               + "; ".join(f"{k} {v}" for k, v in diag.items() if "compute" in k), flush=True)
     if not system:
         print("lockstep sim4_all, a process per node: every round failed", flush=True)
-        return
+        return {}
     s, b = statistics.median(system), statistics.median(bare)
     ratios = [x / y for x, y in zip(system, bare)]
     print(f"lockstep sim4_all, a process per node: median {s:.0f} steps/s = {s / 1000:.2f}x "
@@ -263,16 +270,25 @@ def lockstep_rounds(rounds: int, n_steps: int, joints: list[str]) -> None:
           f"{statistics.median(x / y for x, y in zip(system, floor)):.2f}; "
           f"bring-up with its collector: median "
           f"{statistics.median(bringup):.0f} steps/s", flush=True)
+    return {"scenario": "sim4_all", "steps": n_steps, "rounds": len(system),
+            "steps_per_s": system, "bare_steps_per_s": bare, "ratio": ratios,
+            "serialized_steps_per_s": floor,
+            "serialized_ratio": [x / y for x, y in zip(system, floor)],
+            "plant_cpu_us": plant_cpu, "bare_plant_cpu_us": bare_cpu_per_round,
+            "bringup_steps_per_s": bringup}
 
 
 def composed_lockstep_rounds(rounds: int, n_steps: int, joints: list[str],
-                             scenario: str = "sim4_all") -> str:
+                             scenario: str = "sim4_all", figures: dict | None = None) -> str:
     """Interleaved rounds, the order rotated every round: ``arm_container`` alone, the
     in-process bare transport (plain rclpy messages: the yardstick of the ratio) and the
     same with the nodes' serialized wire. Returns the closing line (printed last by
-    ``main``)."""
+    ``main``); fills ``figures`` with the record's, one value per round."""
     order = ("bare", "composed", "serialized")
     composed, ratios, floor_ratios = [], [], []
+    per_round: dict[str, list[float]] = {key: [] for key in (
+        "bare_steps_per_s", "serialized_steps_per_s", "cpu_us", "bare_cpu_us",
+        "serialized_cpu_us")}
     for round_ in range(rounds):
         runs = {}
         for kind in order[round_ % 3:] + order[:round_ % 3]:
@@ -283,6 +299,10 @@ def composed_lockstep_rounds(rounds: int, n_steps: int, joints: list[str],
         composed.append(runs["composed"]["steps_per_wall_s"])
         ratios.append(composed[-1] / runs["bare"]["steps_per_wall_s"])
         floor_ratios.append(composed[-1] / runs["serialized"]["steps_per_wall_s"])
+        for key, kind in (("", "composed"), ("bare_", "bare"), ("serialized_", "serialized")):
+            per_round[f"{key}cpu_us"].append(runs[kind]["process_cpu_us_per_step"])
+            if kind != "composed":
+                per_round[f"{key}steps_per_s"].append(runs[kind]["steps_per_wall_s"])
         print(f"composed round {round_ + 1}: arm_container {composed[-1]:.0f} steps/s, "
               f"{runs['composed']['process_cpu_us_per_step']:.0f} us of CPU per step; "
               f"in-process bare transport {runs['bare']['steps_per_wall_s']:.0f} steps/s, "
@@ -291,6 +311,10 @@ def composed_lockstep_rounds(rounds: int, n_steps: int, joints: list[str],
               f"{runs['serialized']['process_cpu_us_per_step']:.0f} us; ratio "
               f"{floor_ratios[-1]:.2f}", flush=True)
     median = statistics.median(composed)
+    if figures is not None:
+        figures.update({"scenario": scenario, "steps": n_steps, "rounds": rounds,
+                        "steps_per_s": composed, "ratio": ratios,
+                        "serialized_ratio": floor_ratios, **per_round})
     print(f"composed lockstep {scenario}: ratio {statistics.median(floor_ratios):.2f} of the "
           "in-process bare transport with the nodes' serialized wire", flush=True)
     return (f"composed lockstep {scenario}: median {median:.0f} steps/s = {median / 1000:.2f}x "
@@ -299,18 +323,22 @@ def composed_lockstep_rounds(rounds: int, n_steps: int, joints: list[str],
 
 
 def composed_realtime_runs(scenario: str, runs: int, seconds: float, joints: list[str],
-                           priorities: list[int]) -> None:
+                           priorities: list[int]) -> dict[str, object]:
     """``runs`` interleaved rounds at 1 kHz, the order rotated every round:
     ``arm_container`` realtime, and the in-process bare transport on the same timer with
     plain rclpy messages and with the nodes' serialized wire; the median miss rate of
-    each."""
+    each. Returns the record's figures, one value per run."""
     n_ticks = int(round(seconds * 1000))
     labels = {"composed": "arm_container", "bare": "in-process bare transport",
               "serialized": "in-process bare transport, serialized"}
     order = tuple(labels)
+    record: dict[str, object] = {"scenario": scenario, "runs": runs, "seconds": seconds,
+                                 "by_priority": {}}
+    cpu_ms: dict[str, list[float]] = {"composed": [], "serialized": []}
     for priority in priorities:
         policy = f"SCHED_FIFO {priority}" if priority else "default scheduler"
         rates: dict[str, list[float]] = {kind: [] for kind in labels}
+        record["by_priority"][str(priority)] = rates
         for run in range(runs):
             for kind in order[run % 3:] + order[:run % 3]:
                 figures = (alone(scenario, seconds, "realtime", 0.001,
@@ -319,6 +347,8 @@ def composed_realtime_runs(scenario: str, runs: int, seconds: float, joints: lis
                            bare_limit(n_ticks, joints, 0.001, priority, composed=True,
                                       serialized=kind == "serialized"))
                 rates[kind].append(figures["deadline_miss_rate"])
+                if kind in cpu_ms:
+                    cpu_ms[kind].append(figures["process_cpu_us_per_step"] / 1000.0)
                 print(realtime_row(f"composed realtime 1 kHz {scenario} run {run + 1}, "
                                    f"{labels[kind]}, {policy}", figures), flush=True)
         composed, bare, floor = (statistics.median(rates[k]) for k in labels)
@@ -327,6 +357,8 @@ def composed_realtime_runs(scenario: str, runs: int, seconds: float, joints: lis
               f"bare transport {bare:.4f}; " + (f"{composed / bare:.2f}x the bare's (target "
                                                  "<= 2x)" if bare else "the bare missed none")
               + f"; serialized bare transport {floor:.4f}", flush=True)
+    record["cpu_ms_per_tick"] = cpu_ms
+    return record
 
 
 def offline_split(scenario_name: str, n_steps: int) -> tuple[float, float]:
@@ -362,17 +394,23 @@ def realtime_row(label: str, figures: dict[str, float]) -> str:
 
 
 def realtime_rounds(scenario: str, seconds: float, periods: list[float],
-                    joints: list[str], priorities: list[int]) -> None:
+                    joints: list[str], priorities: list[int]) -> dict[str, object]:
+    """A process per node and its bare transport at each period and scheduler, and the
+    bring-up at 1 kHz; returns the record's figures by period and priority."""
+    by_period: dict[str, dict[str, dict[str, dict[str, float]]]] = {}
     for period in periods:
         n_ticks = int(round(seconds / period))
         rate = f"{1 / period:.0f} Hz"
         for priority in priorities:
             policy = f"SCHED_FIFO {priority}" if priority else "default scheduler"
-            print(realtime_row(f"realtime {rate}, bare transport, {policy}", bare_limit(
-                n_ticks, joints, period, priority)), flush=True)
+            runs = by_period.setdefault(str(period), {}).setdefault(str(priority), {})
+            runs["bare"] = bare_limit(n_ticks, joints, period, priority)
+            print(realtime_row(f"realtime {rate}, bare transport, {policy}", runs["bare"]),
+                  flush=True)
+            runs["nodes"] = alone(scenario, seconds, "realtime", period,
+                                  realtime_priority=priority)
             print(realtime_row(f"realtime {rate}, {scenario}, a process per node, {policy}",
-                               alone(scenario, seconds, "realtime", period,
-                                     realtime_priority=priority)), flush=True)
+                               runs["nodes"]), flush=True)
     for priority in priorities:
         policy = f"SCHED_FIFO {priority}" if priority else "default scheduler"
         label = f"realtime 1 kHz {scenario} through the bring-up (+ collector), {policy}"
@@ -381,12 +419,16 @@ def realtime_rounds(scenario: str, seconds: float, periods: list[float],
         except RuntimeError as failed:  # a figure of its own: say it, and go on
             print(f"{label}: the bring-up failed: {failed}", flush=True)
             continue
+        by_period.setdefault("0.001", {}).setdefault(str(priority), {})["bringup"] = {
+            "deadline_miss_rate": float(rt["deadline_miss_rate"])}
         print(f"{label}: "
               f"{rt['steps']} steps, state {rt.get('state')}, deadline misses "
               f"{rt['deadline_misses']} (rate {rt['deadline_miss_rate']}), latency "
               f"p50/p99/max {rt['latency_us_p50']}/{rt['latency_us_p99']}/"
               f"{rt['latency_us_max']} us; "
               + "; ".join(f"{k} {v}" for k, v in rt.items() if "compute" in k), flush=True)
+    return {"scenario": scenario, "seconds": seconds, "priority": max(priorities),
+            "periods": by_period}
 
 
 def main() -> None:
@@ -402,7 +444,8 @@ def main() -> None:
     parser.add_argument("--arms", default=",".join(JOINT_ARMS),
                         help="comma-separated scenarios of the joints part")
     parser.add_argument("--update-doc", action="store_true",
-                        help="write the joints part's table into docs/performance.md")
+                        help="write each part's record (benchmarks/results/) and the blocks "
+                        "of docs/performance.md that read it")
     # sim1_p1's thesis gains are at the sampled-data limit at 1 ms (docs/comparison.md):
     # the efforts a deadline miss holds one more period are enough to make it diverge.
     # sim1_p3 has the margin to run to the end, so its miss rate is over the whole run.
@@ -424,6 +467,7 @@ def main() -> None:
     os.environ.setdefault("ROS_DOMAIN_ID", "222")
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()}", flush=True)
+    started, records = run_started(), {}
     joints = list(load_scenario("sim4_all").joint_names)
     only = args.lockstep_only or args.realtime_only or args.composed_only or args.joints_only
     priorities = [0]
@@ -433,27 +477,38 @@ def main() -> None:
         print(f"SCHED_FIFO {args.realtime_priority} is not permitted here: those runs "
               "are skipped", flush=True)
     if args.lockstep_only or not only:
-        lockstep_rounds(args.rounds, args.steps, joints)
+        records["lockstep"] = lockstep_rounds(args.rounds, args.steps, joints)
     if args.realtime_only or not only:
-        realtime_rounds(args.realtime_scenario, args.realtime_s,
-                        [float(p) for p in args.realtime_periods.split(",")], joints,
-                        priorities)
+        realtime = realtime_rounds(args.realtime_scenario, args.realtime_s,
+                                   [float(p) for p in args.realtime_periods.split(",")],
+                                   joints, priorities)
         p50, p99 = law_compute_us()
         print(f"controller step (lookup + law) outside ROS: p50 {p50:.2f} us, "
               f"p99 {p99:.2f} us (target < 20 us)")
-        p50, p99 = law_compute_us(n_steps=1500, evict=True)
+        cold_p50, cold_p99 = law_compute_us(n_steps=1500, evict=True)
         print(f"the same, caches evicted before each step (as in a loaded node): p50 "
-              f"{p50:.2f} us, p99 {p99:.2f} us", flush=True)
+              f"{cold_p50:.2f} us, p99 {cold_p99:.2f} us", flush=True)
+        realtime["controller_step_us"] = {"hot": {"p50": p50, "p99": p99},
+                                          "evicted": {"p50": cold_p50, "p99": cold_p99}}
+        records["realtime"] = realtime
     closing_lines = []
     if args.joints_only or not only:
         from joint_scaling import joint_scaling  # it imports this module's run helpers
         closing_lines = joint_scaling(args, priorities)
     if args.composed_only or not only:
-        composed_realtime_runs(args.realtime_scenario, args.composed_realtime_runs,
-                               args.composed_realtime_s, joints, priorities)
-        closing = composed_lockstep_rounds(args.rounds, args.steps, joints)
+        composed = {"realtime": composed_realtime_runs(
+            args.realtime_scenario, args.composed_realtime_runs, args.composed_realtime_s,
+            joints, priorities), "lockstep": {}}
+        closing = composed_lockstep_rounds(args.rounds, args.steps, joints,
+                                           figures=composed["lockstep"])
         closing_lines.insert(0, closing)
+        records["composed"] = composed
     print(f"machine at the end: load average {os.getloadavg()}", flush=True)
+    if args.update_doc:
+        for part, figures in records.items():
+            if figures:  # a part whose every round failed keeps its last record
+                write_record(part, command_line("ros_lockstep_benchmark.py"), started,
+                             figures)
     for line in closing_lines:
         print(line, flush=True)
 

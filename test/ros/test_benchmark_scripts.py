@@ -15,7 +15,8 @@ from rclpy.node import Node
 
 BENCHMARKS = Path(__file__).resolve().parents[2] / "benchmarks"
 sys.path.insert(0, str(BENCHMARKS))
-from joint_scaling import joint_figures, joints_closing_lines, joints_table  # noqa: E402
+import performance_tables  # noqa: E402
+from joint_scaling import arm_summary, joint_figures, joints_closing_lines, joints_table  # noqa: E402
 from ros_bare_transport import BarePlant, PlainEffortBuffer  # noqa: E402
 from ros_lockstep_benchmark import alone, bare_limit, composed_lockstep_rounds  # noqa: E402
 
@@ -95,10 +96,11 @@ def test_a_realtime_round_reads_every_figure_of_the_plants_closing_line(domain_i
             "latency_us_p50", "latency_us_p99", "latency_us_max"} <= set(figures), figures
 
 
-def test_the_joints_part_prints_its_closing_lines_and_its_table(domain_id):
+def test_the_joints_part_prints_its_closing_lines_and_its_table(domain_id, tmp_path):
     """One short round of the joints part on one arm (sim1_p1, composed lockstep and
     realtime beside the serialized bare transport): its two closing lines and its table,
-    written into a document's generated block."""
+    written into a document's generated block, and its record (what ``--update-doc``
+    writes), from which the page's renderer makes the same table."""
     figures = joint_figures("sim1_p1", 1, 300, 1, 0.2, [0], processes=False)
     lockstep, realtime = joints_closing_lines(figures)
     assert re.fullmatch(r"composed lockstep 2 joints: median \d+ steps/s = \d+\.\d\dx real "
@@ -110,3 +112,11 @@ def test_the_joints_part_prints_its_closing_lines_and_its_table(domain_id):
     doc = replace_generated_block("a\n<!-- BEGIN GENERATED joints -->\nold\n"
                                   "<!-- END GENERATED joints -->\nb\n", "joints", table)
     assert "`the command`" in doc and "| 2 | `sim1_p1` |" in doc and "old" not in doc
+    page = tmp_path / "performance.md"
+    page.write_text("<!-- BEGIN GENERATED joints -->\n<!-- END GENERATED joints -->\n")
+    path = performance_tables.write_record(
+        "joints", "the command", performance_tables.run_started(),
+        {"arms": [arm_summary(figures)]}, results=tmp_path, doc=page)
+    assert performance_tables.load_record("joints", tmp_path)["command"] == "the command"
+    rows = "\n".join(table.splitlines()[2:])  # the table without its command's line
+    assert path.parent == tmp_path and rows in page.read_text()
