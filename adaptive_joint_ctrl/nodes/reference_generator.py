@@ -17,7 +17,7 @@ change of a parameter, or the clock going back (a plant reset), starts the strea
 from the clock's time.
 
 Sources (``source`` parameter): ``cycloid`` (eq. 4.3, ``cycloid.*`` parameters) and
-``bag`` (issue 4: ``bag.path`` and ``bag.topic``, loaded by
+``bag`` (``bag.path`` and ``bag.topic``, loaded by
 ``adaptive_joint_ctrl.bags.bag_reference.load_bag_reference``).
 """
 

@@ -69,8 +69,8 @@ def reduced_miss_grid() -> MissGrid:
 def study_controllers(specs: Sequence[sweeps.ControllerSpec]
                       ) -> tuple[sweeps.ControllerSpec, ...]:
     """The comparison's controllers and, after the thesis law, the thesis law on backward
-    Euler (the default rule until the integration rule changed; the realtime runs of
-    docs/performance.md and issue 17 ran it)."""
+    Euler (the default rule until the integration rule changed; the earlier realtime runs
+    of docs/performance.md ran it)."""
     out: list[sweeps.ControllerSpec] = []
     for spec in specs:
         out.append(spec)
