@@ -334,6 +334,24 @@ def clock_read_block(results: Path) -> list[str]:
                     "realtime 1 kHz, `SCHED_FIFO`: miss rate before / after"], rows)]
 
 
+def revision_ab_block(results: Path) -> list[str]:
+    """Two revisions, composed lockstep, interleaved (``revision_ab.py``)."""
+    record = load_record("revision_ab", results)
+    f = record["figures"]
+    rows = []
+    for arm in f["arms"]:
+        base, head = arm["base"], arm["head"]
+        rows.append([f"{arm['joints']} joints, `{arm['name']}`",
+                     *(f"{spread(side['cpu_us'], '.0f')} us, ratio {spread(side['ratio'], '.2f')}"
+                       for side in (base, head)),
+                     number(100 * (median_of(head["cpu_us"]) / median_of(base["cpu_us"]) - 1),
+                            "+.0f") + " %"])
+    return [*header([record]), "",
+            *table(["arm, composed lockstep", f"base `{f['base']}`: CPU per step, ratio to "
+                    "the serialized bare transport", f"head `{f['head']}`",
+                    "CPU per step, head against base (medians)"], rows)]
+
+
 def node_overhead_block(results: Path) -> list[str]:
     record = load_record("node_overhead", results)
     rows = []
@@ -472,6 +490,7 @@ BLOCKS: dict[str, tuple[Callable[[Path], list[str]], tuple[str, ...]]] = {
     "realtime": (realtime_block, ("realtime", "composed")),
     "joints": (joints_block, ("joints",)),
     "clock-read": (clock_read_block, ("clock_read_ab",)),
+    "revision-ab": (revision_ab_block, ("revision_ab",)),
     "joint-cost": (notes_block("joint_cost"), ("joint_cost",)),
     "node-overhead": (node_overhead_block, ("node_overhead",)),
     "platform-floor": (platform_floor_block, ("platform_floor",)),
