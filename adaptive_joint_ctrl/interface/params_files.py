@@ -50,6 +50,7 @@ from plant_sim.models import (
     DEFAULT_ENGINE,
     DEFAULT_MODEL,
     NO_OFFSET,
+    URDF_ARMS,
     URDF_PATH_MODEL,
     is_urdf_path,
 )
@@ -81,9 +82,24 @@ def controller_values(scenario: Scenario, joint: str) -> dict[str, Any]:
     }
     if scenario.interface == ROS2_CONTROL:
         params["state_interface"] = "joint_states"
+    params.update(urdf_limit_values(scenario, joint))
     for spec in law_params(scenario.controller_type):
         params[spec.name] = raw.get(spec.name, spec.default)
     return params
+
+
+def urdf_limit_values(scenario: Scenario, joint: str) -> dict[str, float]:
+    """A URDF arm's ``<limit lower upper velocity>`` of ``joint`` as its controller's
+    ``limits.*`` (rad, rad/s): a reference beyond them is refused. The PUMA models set
+    none: the thesis's motions are faster than the real PUMA 560's joints."""
+    kind = scenario.model_kind
+    if kind not in URDF_ARMS and not is_urdf_path(kind):
+        return {}
+    model = scenario.model
+    j = scenario.joint_names.index(joint)
+    lower, upper = model.qlim[j]
+    return {"limits.lower": float(lower), "limits.upper": float(upper),
+            "limits.velocity": float(model.velocity_limits[j])}
 
 
 ROS2_CONTROL = "ros2_control"

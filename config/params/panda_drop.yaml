@@ -89,6 +89,9 @@
     controller_type: thesis_adaptive
     control_period: 0.001
     autostart: true
+    limits.lower: -2.8973
+    limits.upper: 2.8973
+    limits.velocity: 2.175
     p2: 8000.0
     p3: 800.0
     c0: 0.681
@@ -123,6 +126,9 @@
     controller_type: thesis_adaptive
     control_period: 0.001
     autostart: true
+    limits.lower: -1.7628
+    limits.upper: 1.7628
+    limits.velocity: 2.175
     p2: 8000.0
     p3: 800.0
     c0: 1.5
@@ -157,6 +163,9 @@
     controller_type: thesis_adaptive
     control_period: 0.001
     autostart: true
+    limits.lower: -2.8973
+    limits.upper: 2.8973
+    limits.velocity: 2.175
     p2: 8000.0
     p3: 800.0
     c0: 1.05
@@ -191,6 +200,9 @@
     controller_type: thesis_adaptive
     control_period: 0.001
     autostart: true
+    limits.lower: -3.0718
+    limits.upper: -0.0698
+    limits.velocity: 2.175
     p2: 8000.0
     p3: 800.0
     c0: 1.32
@@ -225,6 +237,9 @@
     controller_type: thesis_adaptive
     control_period: 0.001
     autostart: true
+    limits.lower: -2.8973
+    limits.upper: 2.8973
+    limits.velocity: 2.61
     p2: 8000.0
     p3: 800.0
     c0: 0.206
@@ -259,6 +274,9 @@
     controller_type: thesis_adaptive
     control_period: 0.001
     autostart: true
+    limits.lower: -0.0175
+    limits.upper: 3.7525
+    limits.velocity: 2.61
     p2: 8000.0
     p3: 800.0
     c0: 0.231
@@ -293,6 +311,9 @@
     controller_type: thesis_adaptive
     control_period: 0.001
     autostart: true
+    limits.lower: -2.8973
+    limits.upper: 2.8973
+    limits.velocity: 2.61
     p2: 8000.0
     p3: 800.0
     c0: 0.0796

@@ -88,6 +88,9 @@
     controller_type: thesis_adaptive
     control_period: 0.001
     autostart: true
+    limits.lower: -2.8973
+    limits.upper: 2.8973
+    limits.velocity: 2.175
     p2: 8000.0
     p3: 800.0
     c0: 0.681
@@ -122,6 +125,9 @@
     controller_type: thesis_adaptive
     control_period: 0.001
     autostart: true
+    limits.lower: -1.7628
+    limits.upper: 1.7628
+    limits.velocity: 2.175
     p2: 8000.0
     p3: 800.0
     c0: 1.5
@@ -156,6 +162,9 @@
     controller_type: thesis_adaptive
     control_period: 0.001
     autostart: true
+    limits.lower: -2.8973
+    limits.upper: 2.8973
+    limits.velocity: 2.175
     p2: 8000.0
     p3: 800.0
     c0: 1.05
@@ -190,6 +199,9 @@
     controller_type: thesis_adaptive
     control_period: 0.001
     autostart: true
+    limits.lower: -3.0718
+    limits.upper: -0.0698
+    limits.velocity: 2.175
     p2: 8000.0
     p3: 800.0
     c0: 1.32
@@ -224,6 +236,9 @@
     controller_type: thesis_adaptive
     control_period: 0.001
     autostart: true
+    limits.lower: -2.8973
+    limits.upper: 2.8973
+    limits.velocity: 2.61
     p2: 8000.0
     p3: 800.0
     c0: 0.206
@@ -258,6 +273,9 @@
     controller_type: thesis_adaptive
     control_period: 0.001
     autostart: true
+    limits.lower: -0.0175
+    limits.upper: 3.7525
+    limits.velocity: 2.61
     p2: 8000.0
     p3: 800.0
     c0: 0.231
@@ -292,6 +310,9 @@
     controller_type: thesis_adaptive
     control_period: 0.001
     autostart: true
+    limits.lower: -2.8973
+    limits.upper: 2.8973
+    limits.velocity: 2.61
     p2: 8000.0
     p3: 800.0
     c0: 0.0796

@@ -82,6 +82,9 @@
     controller_type: thesis_adaptive
     control_period: 0.001
     autostart: true
+    limits.lower: -6.28318530718
+    limits.upper: 6.28318530718
+    limits.velocity: 3.15
     p2: 8000.0
     p3: 800.0
     c0: 0.712
@@ -115,6 +118,9 @@
     controller_type: thesis_adaptive
     control_period: 0.001
     autostart: true
+    limits.lower: -6.28318530718
+    limits.upper: 6.28318530718
+    limits.velocity: 3.15
     p2: 8000.0
     p3: 800.0
     c0: 6.16
@@ -148,6 +154,9 @@
     controller_type: thesis_adaptive
     control_period: 0.001
     autostart: true
+    limits.lower: -3.14159265359
+    limits.upper: 3.14159265359
+    limits.velocity: 3.15
     p2: 8000.0
     p3: 800.0
     c0: 1.59
@@ -181,6 +190,9 @@
     controller_type: thesis_adaptive
     control_period: 0.001
     autostart: true
+    limits.lower: -6.28318530718
+    limits.upper: 6.28318530718
+    limits.velocity: 3.2
     p2: 8000.0
     p3: 800.0
     c0: 0.288
@@ -214,6 +226,9 @@
     controller_type: thesis_adaptive
     control_period: 0.001
     autostart: true
+    limits.lower: -6.28318530718
+    limits.upper: 6.28318530718
+    limits.velocity: 3.2
     p2: 8000.0
     p3: 800.0
     c0: 0.289
@@ -247,6 +262,9 @@
     controller_type: thesis_adaptive
     control_period: 0.001
     autostart: true
+    limits.lower: -6.28318530718
+    limits.upper: 6.28318530718
+    limits.velocity: 3.2
     p2: 8000.0
     p3: 800.0
     c0: 0.0874

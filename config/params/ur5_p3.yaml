@@ -81,6 +81,9 @@
     controller_type: thesis_adaptive
     control_period: 0.001
     autostart: true
+    limits.lower: -6.28318530718
+    limits.upper: 6.28318530718
+    limits.velocity: 3.15
     p2: 8000.0
     p3: 800.0
     c0: 0.712
@@ -114,6 +117,9 @@
     controller_type: thesis_adaptive
     control_period: 0.001
     autostart: true
+    limits.lower: -6.28318530718
+    limits.upper: 6.28318530718
+    limits.velocity: 3.15
     p2: 8000.0
     p3: 800.0
     c0: 6.16
@@ -147,6 +153,9 @@
     controller_type: thesis_adaptive
     control_period: 0.001
     autostart: true
+    limits.lower: -3.14159265359
+    limits.upper: 3.14159265359
+    limits.velocity: 3.15
     p2: 8000.0
     p3: 800.0
     c0: 1.59
@@ -180,6 +189,9 @@
     controller_type: thesis_adaptive
     control_period: 0.001
     autostart: true
+    limits.lower: -6.28318530718
+    limits.upper: 6.28318530718
+    limits.velocity: 3.2
     p2: 8000.0
     p3: 800.0
     c0: 0.288
@@ -213,6 +225,9 @@
     controller_type: thesis_adaptive
     control_period: 0.001
     autostart: true
+    limits.lower: -6.28318530718
+    limits.upper: 6.28318530718
+    limits.velocity: 3.2
     p2: 8000.0
     p3: 800.0
     c0: 0.289
@@ -246,6 +261,9 @@
     controller_type: thesis_adaptive
     control_period: 0.001
     autostart: true
+    limits.lower: -6.28318530718
+    limits.upper: 6.28318530718
+    limits.velocity: 3.2
     p2: 8000.0
     p3: 800.0
     c0: 0.0874
