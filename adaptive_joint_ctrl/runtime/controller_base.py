@@ -40,11 +40,12 @@ from adaptive_joint_ctrl.core.reference import ReferenceSample
 from adaptive_joint_ctrl.interface import cdr, conversions, topics
 from adaptive_joint_ctrl.interface.topics import Topic
 from adaptive_joint_ctrl.runtime import answer_sequencer as seq
-from adaptive_joint_ctrl.runtime import reference_input
+from adaptive_joint_ctrl.runtime import hardware_stamps, reference_input
 from adaptive_joint_ctrl.runtime.answer_sequencer import AnswerSequencer
 from adaptive_joint_ctrl.runtime.diagnostics import NodeDiagnostics, StepTimer
 from adaptive_joint_ctrl.runtime.endpoints import publisher
 from adaptive_joint_ctrl.runtime.lifecycle import autostart, guard_change_state
+from adaptive_joint_ctrl.runtime.lost_states import LostStatesReport
 from adaptive_joint_ctrl.runtime.plant_watch import STATE_PUBLISHERS, PlantClock, StateWatch
 from adaptive_joint_ctrl.runtime.reference_input import (
     MISSING_REFERENCE,
@@ -62,18 +63,14 @@ ERROR_KEYS = (conversions.IMPLAUSIBLE, REFUSED_STEPS, STATE_PUBLISHERS)
 OTHER_KEYS = ("steps", "saturated", "references", "resets", "repeated_answers",
               "reference_waits", "stamp_gaps", "states_lost", "resyncs", "state_timeouts",
               "refused_transitions", "resumes", "rate_bounded")
-# The status turns ERROR once more than this fraction of the control instants since the
-# first answer had no state (lost on the way, crowded out of the reader's queue by other
-# messages, or skipped by a pause): the arm was not controlled at those instants.
-LOST_STATES_LIMIT = 0.01
 # While a state waits for the next window of the reference stream: how often to check
 # that the stream still has a publisher (else it comes to rest from its last point), s.
 WAIT_CHECK_S = 0.02
 # After a pause (no answered state for more than RESUME_AFTER_S: a stall, a partition,
-# a reactivation; or a first answer stamped later), the references restart from the
-# measured state and rejoin the trajectory RESUME_BLEND_S later, as JTC starts from the
-# current state on activation, through a RejoinWindow (core/guard.py). Shorter gaps (a
-# lost or refused sample) keep the reference as it is.
+# a reactivation; or a first answer stamped later, or on joint_states one off the
+# references' start), the references restart from the measured state and rejoin the
+# trajectory RESUME_BLEND_S later, as JTC starts from the current state on activation,
+# through a RejoinWindow (core/guard.py). Shorter gaps keep the reference as it is.
 RESUME_AFTER_S = 0.05
 RESUME_BLEND_S = 0.5
 # How often the readers of the answers are checked before the first answer, s.
@@ -91,8 +88,8 @@ class ControllerNode(LifecycleNode):
 
     #: The private topic of trajectories sent by hand, or None.
     command_topic: str | None = topics.JOINT_TRAJECTORY.name
-    #: The ERROR the lost states raised, if any: cleared by them alone.
-    _lost_states_error = ""
+    #: Whether the states are a hardware ``joint_states`` (``runtime/hardware_stamps``).
+    _hardware = False
 
     def _setup(self, values: dict[str, Any], joints: Sequence[str], keys: tuple[str, ...] = (),
                error_keys: tuple[str, ...] = (), reference_check: Any = None) -> None:
@@ -110,6 +107,7 @@ class ControllerNode(LifecycleNode):
         self.diagnostics = NodeDiagnostics(self, BAD_KEYS, OTHER_KEYS + keys,
                                            refresh=self._report_timing,
                                            error_keys=ERROR_KEYS + error_keys)
+        self._lost_states = LostStatesReport(self.diagnostics)
         self.diagnostics.set_value("lifecycle", "unconfigured")
         self._step_timer = StepTimer()
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -377,15 +375,29 @@ class ControllerNode(LifecycleNode):
 
     def _references(self, sample: Any, verdict: str, positions: Sequence[float],
                     velocities: Sequence[float]) -> list[ReferenceSample] | str:
-        """Every joint's reference at the sample's stamp, or ``WAIT`` or ``MISSING``."""
-        late_start = self.sequencer.last_ns is None and sample.stamp_ns > RESUME_AFTER_S * 1e9
+        """Every joint's reference at the sample's stamp, or ``WAIT`` or ``MISSING``.
+
+        The first answer on ``joint_states`` restarts the references when the state lies
+        off their start (``hardware_stamps.off_the_start``); on the per-joint topics, when
+        it comes after ``RESUME_AFTER_S``."""
+        first = self.sequencer.last_ns is None
+        late_start = first and not self._hardware and sample.stamp_ns > RESUME_AFTER_S * 1e9
         paused = verdict == seq.GAP and (self.sequencer.missing_steps(sample.stamp_ns)
                                          * self._period_ns > RESUME_AFTER_S * 1e9)
-        restart_ns = self._restart_ns = (int(round(RESUME_BLEND_S * 1e9))
-                                         if late_start or paused else 0)
+        blend_ns = int(round(RESUME_BLEND_S * 1e9))
+        restart_ns = self._restart_ns = blend_ns if late_start or paused else 0
+        refs = self._lookup(sample.stamp_ns, positions, velocities, restart_ns)
+        if (first and self._hardware and not restart_ns and isinstance(refs, list)
+                and hardware_stamps.off_the_start(refs, positions, velocities)):
+            self._restart_ns = blend_ns
+            refs = self._lookup(sample.stamp_ns, positions, velocities, blend_ns)
+        return refs
+
+    def _lookup(self, stamp_ns: int, positions: Sequence[float],
+                velocities: Sequence[float], restart_ns: int) -> list[ReferenceSample] | str:
         refs = []
         for joint, q, qd in zip(self.joints, positions, velocities):
-            ref = self._inputs[joint].lookup(sample.stamp_ns, q, qd, restart_ns)
+            ref = self._inputs[joint].lookup(stamp_ns, q, qd, restart_ns)
             if ref is reference_input.WAIT or ref is reference_input.MISSING:
                 return ref
             refs.append(ref)
@@ -467,25 +479,8 @@ class ControllerNode(LifecycleNode):
         self.diagnostics.count(refusal.kind)
 
     def _report_timing(self) -> None:
-        self._report_lost_states()
+        self._lost_states.report()
         self.diagnostics.set_values(self._step_timer.values())
-
-    def _report_lost_states(self) -> None:
-        """ERROR while more than ``LOST_STATES_LIMIT`` of the instants had no state."""
-        counters = self.diagnostics.counters
-        lost = counters["states_lost"]
-        instants = lost + counters["steps"]
-        fraction = lost / instants if instants else 0.0
-        self.diagnostics.set_value("states_lost_fraction", f"{fraction:.4f}")
-        if fraction > LOST_STATES_LIMIT:
-            self._lost_states_error = (
-                f"{lost} of {instants} states lost ({fraction:.1%}, more than "
-                f"{LOST_STATES_LIMIT:.0%}): the arm went without control at those instants")
-            self.diagnostics.set_error(self._lost_states_error)
-        elif self._lost_states_error:
-            # Its own error only: another (a reference generator gone) stays.
-            self._lost_states_error = ""
-            self.diagnostics.set_error("")
 
     def _on_reset(self, _request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:

@@ -17,9 +17,13 @@ from the last answered stamp to a sample's:
 - ``delta == 0``: a repeat; ``delta < 0``: stale (or a reset of the plant), as on the
   per-joint topics.
 
-A first sample stamped later than the base's resume time (a hardware clock, never 0)
-restarts the references from the measured state, as joint_trajectory_controller's do on
-activation (``runtime/controller_base.py``).
+On activation, the first answered state restarts the references from the measured state
+(as joint_trajectory_controller's activation starts from the current one) whenever it lies
+off their start: further than ``START_TOLERANCE_RAD`` or ``START_TOLERANCE_RAD_S`` from the
+reference at its stamp, on any joint (``off_the_start``), however soon after activation it
+comes. The references then rejoin the trajectory over the base's blend
+(``runtime/controller_base.py``). On this package's own plant the first state is the
+reference's start, so nothing restarts and a lockstep run stays the offline one.
 
 The stream is the only clock there is on hardware: a stamp leading the stream's newest
 one by more than ``LEAD_LIMIT_S`` waits for the next sample and is taken (the hardware
@@ -30,9 +34,10 @@ intervals (``SlowStreamProbe``); until they decide, only the first state is answ
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
+from adaptive_joint_ctrl.core.reference import ReferenceSample
 from adaptive_joint_ctrl.interface.parameters import DEFAULT_JITTER, MAX_JITTER
 from adaptive_joint_ctrl.runtime import answer_sequencer as seq
 from adaptive_joint_ctrl.runtime.answer_sequencer import AnswerSequencer
@@ -42,6 +47,20 @@ LEAD_LIMIT_S = 0.05
 # Intervals a broadcaster's period is judged from at start-up.
 PROBE_INTERVALS = 4
 EARLY = "early"
+# How far the first state may lie from the references' start without restarting them:
+# above an encoder's resolution and a velocity estimate's noise at rest, well below an
+# offset whose one-period correction would kick the arm.
+START_TOLERANCE_RAD = 1e-3
+START_TOLERANCE_RAD_S = 1e-2
+
+
+def off_the_start(refs: Sequence[ReferenceSample], positions: Sequence[float],
+                  velocities: Sequence[float]) -> bool:
+    """Whether a measured state (rad, rad/s per joint) lies beyond the start tolerance
+    of the references at its stamp on any joint."""
+    return any(abs(ref.position - q) > START_TOLERANCE_RAD
+               or abs(ref.velocity - qd) > START_TOLERANCE_RAD_S
+               for ref, q, qd in zip(refs, positions, velocities))
 
 
 class HardwareSequencer(AnswerSequencer):

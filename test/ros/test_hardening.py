@@ -176,7 +176,7 @@ def test_lost_states_are_counted_and_past_the_limit_the_status_is_error(context,
     states out of the controller's queue, and it said only WARN with per-kind counts. Now
     the instants without a state are counted (``states_lost``), and past
     ``LOST_STATES_LIMIT`` of them the status is ERROR."""
-    from adaptive_joint_ctrl.runtime.controller_base import LOST_STATES_LIMIT
+    from adaptive_joint_ctrl.runtime.lost_states import LOST_STATES_LIMIT
 
     controller = shoulder_controller(context, autostart=True)
     harness = ControllerHarness(context)

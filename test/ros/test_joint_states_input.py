@@ -1,7 +1,8 @@
 """A joint controller on a joint_state_broadcaster's ``/joint_states``, through an
 executor: it picks its joint by name from every joint in any order, steps jittered
 stamps by the rule of runtime/hardware_stamps.py, refuses a broadcaster slower than its
-period and references beyond the URDF's limits, and starts from the measured pose."""
+period and references beyond the URDF's limits, and starts from the measured pose
+whenever the first state lies off the reference's start, however soon it comes."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import random
 
 from numpy.testing import assert_allclose
 from rclpy.node import Node
-from test_behaviour import JOINT, PERIOD_NS, cycloid_points
+from test_behaviour import JOINT, PERIOD_NS, REF, cycloid_points
 
 from adaptive_joint_ctrl.core.law import JointSample
 from adaptive_joint_ctrl.core.scenario import load_scenario
@@ -86,6 +87,7 @@ def test_jittered_stamps_step_by_the_rule(context, executor):
     assert counters["states_decimated"] == 1 and counters["late_states"] == 1
     assert counters["stamp_gaps"] == 1 and counters["states_lost"] == 3
     assert counters["period_mismatch"] == 0
+    assert counters["resumes"] == 0  # the first state lies on the reference's start
     law = controller._build_law(controller._law_values)
     trajectory = controller.reference.trajectory
     stamps = [*answered, late, gap]
@@ -140,3 +142,25 @@ def test_on_activation_the_reference_starts_from_the_measured_pose(context, exec
     trajectory = controller.reference.trajectory
     assert trajectory.sample(100 * PERIOD_NS).position == -0.5
     assert trajectory.sample(600 * PERIOD_NS).position == cycloid_points(600, 600)[1][0].position
+
+
+def test_a_jittered_stream_off_the_start_restarts_the_reference_however_soon(context,
+                                                                           executor):
+    """The hardware's first state comes 3 ms after activation, 0.2 rad off the
+    reference: the reference restarts from the measured pose and rejoins the trajectory
+    the blend later, as joint_trajectory_controller's activation."""
+    from adaptive_joint_ctrl.runtime.controller_base import RESUME_BLEND_S
+    controller, broadcaster = _setup(context, executor, 1000)
+    rng = random.Random(3)
+    stamps = [k * PERIOD_NS + rng.randint(-100_000, 100_000) for k in range(3, 23)]
+    first = stamps[0]
+    q = REF.sample(first / 1e9).position + 0.2
+    _send(executor, broadcaster, stamps, q=q)
+    counters = controller.diagnostics.counters
+    assert counters["resumes"] == 1 and counters["steps"] == len(stamps)
+    trajectory = controller.reference.trajectory
+    assert trajectory.sample(first)[:2] == (q, 0.0)
+    rejoin = first + int(RESUME_BLEND_S * 1e9)
+    assert_allclose(tuple(trajectory.sample(rejoin)), tuple(REF.sample(rejoin / 1e9)),
+                    rtol=0, atol=1e-9)
+    assert [t for t, _ in broadcaster.efforts] == stamps
