@@ -169,10 +169,9 @@ DEFAULT_JITTER = 0.25
 MAX_JITTER = 0.45
 
 
-def state_interface_params() -> tuple[ParameterSpec, ...]:
-    """Where a joint controller's state comes from, the rules of a hardware stream
-    (runtime/hardware_stamps.py, docs/ros2_control.md) and the joint's URDF limits (the
-    fields of ``core.guard.JointLimits``)."""
+def state_source_params() -> tuple[ParameterSpec, ...]:
+    """Where a controller's state comes from, and the rules of a hardware stream
+    (runtime/hardware_stamps.py, docs/ros2_control.md)."""
     return (
         ParameterSpec("state_interface", "per_joint", "per_joint: <joint>/joint_state of this "
                       "package's plant; joint_states: a joint_state_broadcaster's joint_states "
@@ -181,6 +180,14 @@ def state_interface_params() -> tuple[ParameterSpec, ...]:
         ParameterSpec("stamp_jitter", DEFAULT_JITTER, "joint_states: a state this close to "
                       "the next control instant, a fraction of control_period, is stepped over "
                       "the nominal period", 0.01, MAX_JITTER, read_only=True),
+    )
+
+
+def state_interface_params() -> tuple[ParameterSpec, ...]:
+    """A joint controller's state source (``state_source_params``) and its joint's URDF
+    limits (the fields of ``core.guard.JointLimits``)."""
+    return (
+        *state_source_params(),
         *(replace(spec, read_only=True) for spec in specs_of(JointLimits, prefix="limits.")),
     )
 
@@ -377,6 +384,7 @@ def computed_torque_params(model: str = DEFAULT_MODEL) -> tuple[ParameterSpec, .
                       "otherwise waits in 'unconfigured')", read_only=True),
         _record_depth("~/<joint>/controller_state"),
         *guard_params(),
+        *state_source_params(),
     )
 
 

@@ -16,9 +16,13 @@ gravity schedule given by ``payload_kg``, ``gravity_scale`` and ``disturbances``
 plant's own parameters, so pass the same params file section values); ``nominal`` uses
 the model without payload at nominal gravity.
 
-It reads the per-joint states rather than ``joint_states``: a lockstep plant resends those
-while an answer is missing. Lifecycle, ``autostart``, the answers to repeated,
-stale, early and gapped stamps, and the refusals are every controller's
+By default it reads the per-joint states: a lockstep plant resends those while an answer
+is missing. With ``state_interface: joint_states`` it takes the arm's state from a
+joint_state_broadcaster's ``joint_states`` instead: one message carries every joint (in
+any order, others besides), so each message is one state of the arm, stepped by the rule
+of ``runtime/hardware_stamps.py`` as a joint controller on that interface
+(docs/ros2_control.md). Lifecycle, ``autostart``, the answers to repeated, stale, early
+and gapped stamps, and the refusals are every controller's
 (``runtime/controller_base.py``): a state the plant resends because an answer did not
 reach it gets the same answer again.
 """
@@ -42,8 +46,11 @@ from adaptive_joint_ctrl.interface.parameters import (
     model_param,
 )
 from adaptive_joint_ctrl.interface.topics import Topic
+from adaptive_joint_ctrl.runtime import answer_sequencer as seq
+from adaptive_joint_ctrl.runtime import hardware_stamps
 from adaptive_joint_ctrl.runtime.controller_base import ControllerNode
 from adaptive_joint_ctrl.runtime.endpoints import subscription
+from adaptive_joint_ctrl.runtime.joint_states_stream import SLOW, STREAM_KEYS, JointStatesStream
 from adaptive_joint_ctrl.runtime.node_process import spin_node
 from adaptive_joint_ctrl.runtime.params import declare
 from plant_sim.disturbances import DisturbanceSchedule, disturbance_from_dict
@@ -78,7 +85,13 @@ class ComputedTorqueControllerNode(ControllerNode):
         cfg.update(declare(self, computed_torque_joint_params(len(self.joint_names))))
         self._cfg = cfg
         self.controller = self._build_controller(cfg)
-        self._setup(cfg, self.joint_names, keys=("joint_samples",))
+        self._hardware = cfg["state_interface"] == "joint_states"
+        period_ns = int(round(cfg["control_period"] * 1e9))
+        self._states_stream = JointStatesStream(self, period_ns, cfg["stamp_jitter"])
+        self._setup(cfg, self.joint_names, keys=("joint_samples", *STREAM_KEYS),
+                    error_keys=(SLOW,))
+        if self._hardware:
+            self.sequencer = hardware_stamps.HardwareSequencer(period_ns, cfg["stamp_jitter"])
         self.get_logger().info(
             f"computed torque ({cfg['model_knowledge']} model) for joints "
             f"{list(self.joint_names)}")
@@ -113,6 +126,9 @@ class ComputedTorqueControllerNode(ControllerNode):
         return topics.computed_torque_state(joint)
 
     def _subscribe(self) -> tuple[Any, list[Any]]:
+        if self._hardware:
+            return subscription(self, topics.JOINT_STATES, self._on_joint_states,
+                                topics.CONTROL_INPUT), []
         # The per-joint states, which a lockstep plant resends while an answer is missing
         # (the plant also starts stepping only once each of them has a reader).
         subs = [subscription(self, topics.joint_state(joint),
@@ -125,6 +141,18 @@ class ComputedTorqueControllerNode(ControllerNode):
 
     def _forget_inputs(self) -> None:
         self._arriving: dict[int, dict[str, conversions.JointSampleMsg]] = {}
+        self._states_stream.reset()
+
+    def _on_joint_states(self, msg: JointState) -> None:
+        """A joint_state_broadcaster's sample: every joint's entry, by name."""
+        try:
+            samples = [conversions.parse_joint_of_states(msg, j) for j in self.joint_names]
+        except BadInput as error:
+            self.diagnostics.bad_input(error.kind, f"joint_states rejected: {error}")
+            return
+        self._states_stream.take(conversions.ArmStateMsg(
+            samples[0].stamp_ns, tuple(s.position for s in samples),
+            tuple(s.velocity for s in samples), ()))
 
     def _on_joint_state(self, joint: str, msg: JointState) -> None:
         """One joint's sample; the arm's state is complete once every joint's sample of
@@ -154,6 +182,8 @@ class ComputedTorqueControllerNode(ControllerNode):
     def _compute(self, state: conversions.ArmStateMsg, verdict: str,
                  refs: list[ReferenceSample]) -> list[LawOutput] | Refusal:
         q, qd = state.positions, state.velocities
+        if verdict == seq.LATE:  # the law has no state to step over the measured dt
+            self.diagnostics.count("late_states")
         refusal = arm_refusal(q, qd, refs, None, self._bounds, self.joint_names)
         if refusal is not None:
             return refusal

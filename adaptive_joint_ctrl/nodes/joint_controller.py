@@ -54,11 +54,10 @@ from adaptive_joint_ctrl.runtime import answer_sequencer as seq
 from adaptive_joint_ctrl.runtime import hardware_stamps
 from adaptive_joint_ctrl.runtime.controller_base import ControllerNode
 from adaptive_joint_ctrl.runtime.endpoints import subscription
+from adaptive_joint_ctrl.runtime.joint_states_stream import SLOW, STREAM_KEYS, JointStatesStream
 from adaptive_joint_ctrl.runtime.node_process import spin_node
 from adaptive_joint_ctrl.runtime.params import declare
 
-# The counter of states refused from a broadcaster slower than the control period.
-SLOW = "slow_stream"
 # Coupled-joint samples kept for the chapter 5 estimate: it needs only the previous one.
 COUPLED_HISTORY = 16
 
@@ -84,10 +83,8 @@ class JointControllerNode(ControllerNode):
                                    own["limits.velocity"])
         self._hardware = own["state_interface"] == "joint_states"
         period_ns = int(round(own["control_period"] * 1e9))
-        self._stream_lead = hardware_stamps.StreamLead()
-        self._probe = hardware_stamps.SlowStreamProbe(period_ns, own["stamp_jitter"])
-        self._setup(own, (self.joint,),
-                    keys=("trajectories", "states_decimated", "states_probing", "late_states"),
+        self._states_stream = JointStatesStream(self, period_ns, own["stamp_jitter"])
+        self._setup(own, (self.joint,), keys=("trajectories", *STREAM_KEYS),
                     error_keys=(SLOW,), reference_check=self._reference_check)
         if self._hardware:
             self.sequencer = hardware_stamps.HardwareSequencer(period_ns, own["stamp_jitter"])
@@ -194,8 +191,7 @@ class JointControllerNode(ControllerNode):
 
     def _forget_inputs(self) -> None:
         self._coupled_positions: dict[int, float] = {}
-        self._stream_lead.reset()
-        self._probe.reset()
+        self._states_stream.reset()
 
     def _on_coupled(self, msg: JointState) -> None:
         try:
@@ -231,31 +227,7 @@ class JointControllerNode(ControllerNode):
         except BadInput as error:
             self.diagnostics.bad_input(error.kind, f"joint_states rejected: {error}")
             return
-        passed, refused = self._stream_lead.take(sample)
-        if refused is not None:
-            self.diagnostics.bad_input(conversions.FUTURE_STAMP, (
-                f"state stamped {refused.stamp_ns / 1e9:.9f} s leads the stream by more "
-                f"than {hardware_stamps.LEAD_LIMIT_S} s and the next state does not follow "
-                "it; refused"))
-        for each in passed:
-            self._on_stream_sample(each)
-
-    def _on_stream_sample(self, sample: conversions.JointSampleMsg) -> None:
-        if self._probe.add(sample.stamp_ns):
-            self.diagnostics.fault(SLOW, (
-                f"joint_states come every {self._probe.slow_period_ns / 1e6:.3f} ms, slower "
-                f"than control_period {self._dt * 1e3:.3f} ms: refused (run the broadcaster "
-                "at least as fast, or set control_period to its period)"))
-        if self._probe.slow_period_ns is not None:
-            self.diagnostics.count(SLOW)
-            return
-        if self._probe.waiting:
-            self.diagnostics.count("states_probing")
-            return
-        if self._active and self.sequencer.is_early(sample.stamp_ns):
-            self.diagnostics.count("states_decimated")
-            return
-        self._on_sample(sample)
+        self._states_stream.take(sample)
 
     def _measured(self, sample: conversions.JointSampleMsg
                   ) -> tuple[tuple[float], tuple[float]]:
