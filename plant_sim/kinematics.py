@@ -44,12 +44,13 @@ class LinkTransform:
 
 
 def _urdf_tree(urdf: str) -> tuple[str, tuple[tuple[str, str, str], ...]]:
-    """``(root link, ((joint, parent, child), ...))`` in document order."""
+    """``(root link, ((joint, parent, child), ...))`` in document order: the robot's own
+    joints and links (a ``<transmission>`` names joints too)."""
     robot = ET.fromstring(urdf)
     joints = tuple((j.get("name"), j.find("parent").get("link"), j.find("child").get("link"))
-                   for j in robot.iter("joint"))
+                   for j in robot.findall("joint"))
     children = {child for _, _, child in joints}
-    roots = [link.get("name") for link in robot.iter("link")
+    roots = [link.get("name") for link in robot.findall("link")
              if link.get("name") not in children]
     if len(roots) != 1:
         raise ValueError(f"a URDF tree has one root link, this one has {roots}")

@@ -35,9 +35,14 @@ in line with the upper arm, which is the toolbox's ``q_3 = -90 deg``.
 from __future__ import annotations
 
 import math
+import re
 import sys
-from collections.abc import Sequence
+import xml.etree.ElementTree as ElementTree
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
 
 from plant_sim import urdf_xml
 from plant_sim.model import ArmModel, Puma560Params, Puma560TwoLink
@@ -108,15 +113,73 @@ def two_link_urdf(params: Puma560Params | None = None,
 def urdf_for_model(model: ArmModel) -> str:
     """The URDF of an arm model: ``Puma560TwoLink`` (its constants and joint names),
     ``Puma560`` (its DH table), or any model that carries its own document as a string
-    attribute ``urdf`` (an arm loaded from a URDF); ``TypeError`` for another model."""
+    attribute ``urdf`` (an arm loaded from a URDF), its ``locked_joints`` fixed where
+    they are locked (``locked_urdf``); ``TypeError`` for another model."""
     own = getattr(model, "urdf", None)
     if isinstance(own, str):
-        return own
+        return locked_urdf(own, getattr(model, "locked_joints", None) or {})
     if isinstance(model, Puma560TwoLink):
         return two_link_urdf(model.params, model.joint_names)
     if isinstance(model, Puma560):
         return urdf_text(model.links, model.joint_names)
     raise TypeError(f"no robot description for a {type(model).__name__}")
+
+
+# What a joint keeps once fixed: a fixed joint moves nothing, so it has no axis, limits,
+# dynamics or mimic.
+FIXED_JOINT_ELEMENTS = ("parent", "child", "origin")
+
+
+def locked_urdf(urdf: str, locked: Mapping[str, float]) -> str:
+    """``urdf`` with each joint of ``locked`` a fixed joint at its lock position (rad for
+    a revolute joint, m for a prismatic one), the rest of the document as it is.
+
+    The plant simulates the arm with those joints locked (``plant_sim.urdf_arm``), and
+    its ``joint_states`` carry the other joints only: as fixed joints, robot_state_publisher
+    and the bags' ``/tf`` show their links where the plant holds them.
+    """
+    for name, value in locked.items():
+        # The kinematic joint (it has a type), not a transmission's joint of that name.
+        named = rf'(?=[^>]*\bname="{re.escape(name)}")'
+        pattern = re.compile(rf'<joint\b{named}(?=[^>]*\btype=)[^>]*>.*?</joint>', re.DOTALL)
+        match = pattern.search(urdf)
+        if match is None:
+            raise ValueError(f"the URDF has no joint {name!r} to lock")
+        urdf = urdf[:match.start()] + _fixed_joint(match.group(0), value) + urdf[match.end():]
+    return urdf
+
+
+def _fixed_joint(text: str, value: float) -> str:
+    """The joint element ``text`` as a fixed joint at ``value``."""
+    joint = ElementTree.fromstring(text)
+    kind = joint.get("type")
+    if kind not in ("revolute", "continuous", "prismatic"):
+        raise ValueError(f"joint {joint.get('name')!r} is {kind}: only a revolute or a "
+                         "prismatic joint is locked at a value")
+    axis_element = joint.find("axis")
+    axis = np.array([float(v) for v in (axis_element.get("xyz", "1 0 0").split()
+                                        if axis_element is not None else "1 0 0".split())])
+    origin = joint.find("origin")
+    if origin is None:
+        origin = ElementTree.SubElement(joint, "origin")
+    if value != 0.0:
+        xyz = np.array([float(v) for v in origin.get("xyz", "0 0 0").split()])
+        rpy = np.array([float(v) for v in origin.get("rpy", "0 0 0").split()])
+        rotation = pin.rpy.rpyToMatrix(rpy)
+        axis = axis / np.linalg.norm(axis)
+        if kind == "prismatic":
+            xyz = xyz + rotation @ (axis * value)
+        else:
+            rpy = pin.rpy.matrixToRpy(rotation @ pin.AngleAxis(value, axis).matrix())
+        origin.set("xyz", " ".join(repr(float(v)) for v in xyz))
+        origin.set("rpy", " ".join(repr(float(v)) for v in rpy))
+    joint.set("type", "fixed")
+    closing = list(joint)[-1].tail  # the indentation before </joint>
+    for element in list(joint):
+        if element.tag not in FIXED_JOINT_ELEMENTS:
+            joint.remove(element)
+    list(joint)[-1].tail = closing
+    return ElementTree.tostring(joint, encoding="unicode")
 
 
 def generated_files() -> dict[str, str]:

@@ -105,3 +105,24 @@ def test_a_fixed_joint_does_not_move_and_bad_q_is_refused():
     assert first[0].quaternion != second[0].quaternion
     with pytest.raises(ValueError, match="q needs 2 joint positions"):
         kin.link_transforms((0.0, 0.0, 0.0))
+
+
+@pytest.mark.parametrize("lock", [(0.0, 0.0), (0.02, 0.03)])
+def test_the_pandas_locked_fingers_are_fixed_where_they_are_locked(lock):
+    """The plant's description of the Panda (fingers fixed at their lock, m) gives every
+    link of the file, each where the file's own kinematics puts it with the fingers
+    moved to the lock; a URDF arm's transmissions are not joints of its tree."""
+    from plant_sim.models import build_arm_model
+    from plant_sim.robot_description import locked_urdf, urdf_for_model
+
+    arm = build_arm_model("panda")
+    fingers = dict(zip(arm.locked_joints, lock))
+    urdf = locked_urdf(arm.urdf, fingers) if any(lock) else urdf_for_model(arm)
+    kin, full = ArmKinematics(urdf, arm.joint_names), ArmKinematics(arm.urdf)
+    assert kin.link_names == full.link_names and len(kin.link_names) == 13
+    q = [0.3, -0.5, 0.2, -2.0, 0.1, 1.7, 0.8]
+    assert kin.link_transforms(q) == full.link_transforms([*q, *fingers.values()])
+    ur5 = build_arm_model("ur5")
+    assert len(ArmKinematics(urdf_for_model(ur5), ur5.joint_names).link_names) == 11
+    with pytest.raises(ValueError, match="no joint 'hand'"):
+        locked_urdf(arm.urdf, {"hand": 0.0})

@@ -2,9 +2,11 @@
 ``/robot_description`` and writes ``/tf`` from the recorded ``/joint_states``; the mcap
 ROS 2 decoder (mcap-ros2-support, not rosbags) reads both back, ``/tf`` holds every link
 at least at 50 Hz, and its last transforms are the forward kinematics of the last joint
-positions."""
+positions. The Panda's locked fingers are links too: at their lock position."""
 
 from __future__ import annotations
+
+import xml.etree.ElementTree as ElementTree
 
 import pytest
 from mcap.reader import make_reader
@@ -39,7 +41,11 @@ def _record(scenario, context, executor, bag):
     return plant
 
 
-@pytest.mark.parametrize("name", ["sim1_p1", "puma6_p1"])
+def file_links(urdf: str) -> set[str]:
+    return {link.get("name") for link in ElementTree.fromstring(urdf).findall("link")}
+
+
+@pytest.mark.parametrize("name", ["sim1_p1", "puma6_p1", "panda_p3", "ur5_p3"])
 def test_the_bag_holds_the_urdf_and_the_transforms_of_every_link(name, context, executor,
                                                                  tmp_path):
     scenario = load_scenario(name, {"timing.duration_s": 0.3})
@@ -55,6 +61,11 @@ def test_the_bag_holds_the_urdf_and_the_transforms_of_every_link(name, context, 
     assert schema == "std_msgs/msg/String"
     kinematics = ArmKinematics(description.data, scenario.joint_names)
     links = set(kinematics.link_names) - {kinematics.root_link}
+    # A URDF arm's own file, its locked joints movable: every link of it, and the
+    # transforms at the lock positions.
+    source = getattr(scenario.model, "urdf", description.data)
+    locked = getattr(scenario.model, "locked_joints", {})
+    assert links == file_links(source) - {kinematics.root_link}
     tf = messages["/tf"]
     assert tf and all(s == "tf2_msgs/msg/TFMessage" for s, _, _ in tf)
     for _, _, msg in tf:
@@ -64,7 +75,9 @@ def test_the_bag_holds_the_urdf_and_the_transforms_of_every_link(name, context, 
     assert max(gaps) <= 20_000_000  # 50 Hz at least
     _, last_time, last_state = messages["/joint_states"][-1]
     assert times[-1] == last_time  # the last state's transforms
-    expected = {t.child: t for t in kinematics.link_transforms(list(last_state.position))}
+    full = ArmKinematics(source, (*scenario.joint_names, *locked))
+    expected = {t.child: t for t in full.link_transforms([*last_state.position,
+                                                          *locked.values()])}
     for transform in tf[-1][2].transforms:
         want = expected[transform.child_frame_id]
         assert transform.header.frame_id == want.parent
