@@ -5,7 +5,9 @@ its DH table. ``urdf/puma560_2link.urdf`` is ``two_link_urdf()``: the thesis's t
 arm (eq. 4.1, ``plant_sim.model.Puma560TwoLink``) as the rigid bodies of
 ``plant_sim.pinocchio_two_link``. Regenerate both with ``python -m
 plant_sim.robot_description`` (test/test_robot_description.py checks that the shipped
-files are this text). ``urdf_for_model`` gives any plant model's URDF.
+files are this text). ``urdf_for_model`` gives any plant model's URDF: a URDF arm's own
+file, with the joints the plant locks (the Panda's fingers) fixed at their lock position
+(``locked_urdf``).
 
 What the files hold
 -------------------
