@@ -82,3 +82,19 @@ def test_a_broadcaster_slower_than_the_period_is_found_from_its_first_intervals(
     jittered = SlowStreamProbe(P, 0.25)
     assert not any(jittered.add(k * P + (k % 2) * 400_000) for k in range(10))
     assert jittered.slow_period_ns is None
+
+
+def test_a_state_off_the_references_start_is_beyond_the_tolerance_on_any_joint():
+    from adaptive_joint_ctrl.core.reference import ReferenceSample
+    from adaptive_joint_ctrl.runtime.hardware_stamps import (
+        START_TOLERANCE_RAD,
+        START_TOLERANCE_RAD_S,
+        off_the_start,
+    )
+
+    refs = [ReferenceSample(-1.0, 0.0, 0.0), ReferenceSample(0.5, 0.2, 1.0)]
+    assert not off_the_start(refs, (-1.0, 0.5), (0.0, 0.2))  # on it: lockstep's case
+    near = 0.9 * START_TOLERANCE_RAD
+    assert not off_the_start(refs, (-1.0 + near, 0.5 - near), (0.0, 0.2))
+    assert off_the_start(refs, (-1.0, 0.5 + 2 * START_TOLERANCE_RAD), (0.0, 0.2))
+    assert off_the_start(refs, (-1.0, 0.5), (2 * START_TOLERANCE_RAD_S, 0.2))
