@@ -15,8 +15,9 @@ import yaml
 
 from plant_sim.disturbances import DisturbanceSchedule, disturbance_from_dict
 from plant_sim.misses import MissModel
-from plant_sim.model import PlantConditions, Puma560Params
+from plant_sim.model import ArmModel, PlantConditions, Puma560Params
 from plant_sim.models import (
+    DEFAULT_ENGINE,
     URDF_PATH_MODEL,
     build_arm_model,
     has_compiled_step,
@@ -105,8 +106,11 @@ def default_joint_names(cfg: Mapping[str, Any]) -> tuple[str, ...]:
         cfg["locked_joints"])).joint_names
 
 
-def build_stepper(cfg: Mapping[str, Any], joint_names: Sequence[str]) -> PlantStepper:
-    """The stepper the plant node's parameters ``cfg`` describe (SI units, radians).
+def arm_from_params(cfg: Mapping[str, Any], joint_names: Sequence[str],
+                    engine: str = DEFAULT_ENGINE, joint_limits: bool = False) -> ArmModel:
+    """The arm that a node's parameters ``cfg`` name (``model``, ``urdf_path``,
+    ``locked_joints``, ``model_params.*``, ``payload_offset``, ``friction``,
+    ``armature``), with ``joint_names``, on ``engine``: ``build_arm_model``'s.
 
     Raises
     ------
@@ -121,10 +125,21 @@ def build_stepper(cfg: Mapping[str, Any], joint_names: Sequence[str]) -> PlantSt
                and v != getattr(defaults, k.split(".", 1)[1])}
     if len(cfg["payload_offset"]) != 3:
         raise ValueError(f"payload_offset needs 3 values (m), got {cfg['payload_offset']}")
-    model = build_arm_model(arm_kind(cfg), joint_names, changed, cfg["payload_offset"],
-                            cfg["friction"], armature_from_param(cfg["armature"]),
-                            locked_joints_from_param(cfg["locked_joints"]), cfg["engine"],
-                            cfg["joint_limits"])
+    return build_arm_model(arm_kind(cfg), joint_names, changed, cfg["payload_offset"],
+                           cfg["friction"], armature_from_param(cfg["armature"]),
+                           locked_joints_from_param(cfg["locked_joints"]), engine,
+                           joint_limits)
+
+
+def build_stepper(cfg: Mapping[str, Any], joint_names: Sequence[str]) -> PlantStepper:
+    """The stepper the plant node's parameters ``cfg`` describe (SI units, radians).
+
+    Raises
+    ------
+    ValueError
+        In one line naming the parameter that cannot be used.
+    """
+    model = arm_from_params(cfg, joint_names, cfg["engine"], cfg["joint_limits"])
     try:
         entries = yaml.safe_load(cfg["disturbances"]) or []
         events = tuple(disturbance_from_dict(entry) for entry in entries)

@@ -333,6 +333,65 @@ def test_the_plant_node_refuses_a_misfit_arm_in_one_line(change, refusal):
     assert "\n" not in str(error.value)
 
 
+def controller_model(scenario):
+    """The computed-torque node's model of the arm from the scenario's parameters
+    (params_files.computed_torque_values), as the node builds it."""
+    from adaptive_joint_ctrl.interface.parameters import (
+        computed_torque_joint_params,
+        computed_torque_node_params,
+        plant_arm_params,
+    )
+    from adaptive_joint_ctrl.interface.params_files import computed_torque_values
+    from plant_sim.plant_config import arm_from_params
+
+    values = computed_torque_values(scenario)
+    arm = {spec.name: spec.default for spec in plant_arm_params()} | values
+    specs = (*computed_torque_node_params(arm),
+             *computed_torque_joint_params(len(scenario.joint_names)))
+    cfg = {spec.name: spec.default for spec in specs} | values
+    assert tuple(cfg["joint_names"]) == scenario.joint_names
+    return arm_from_params(cfg, scenario.joint_names)
+
+
+CONTROLLER_CASES = {
+    "ur5_p3 on mujoco, its armature set": lambda: load_scenario(
+        "ur5_p3", {"plant.engine": "mujoco", "plant.armature": 0.2}),
+    "puma6_p3 on mujoco": lambda: load_scenario("puma6_p3", {"plant.engine": "mujoco"}),
+    "the panda as a URDF path": panda_urdf_path_scenario,
+    "the panda as a URDF path on mujoco": lambda: panda_urdf_path_scenario(
+        {"plant.engine": "mujoco"}),
+    "the thesis arm, its constants changed": lambda: load_scenario(
+        "sim3_drop", {"plant.params.a1": 3.0}),
+}
+
+
+@pytest.mark.parametrize("case", CONTROLLER_CASES)
+def test_the_computed_torque_node_inverts_the_offline_controllers_model(case):
+    """The node's parameters build the model the offline computed torque inverts: the
+    plant's Pinocchio (or eq. 4.1) arm with the plant's options, whatever the engine,
+    to the last bit of its mass matrix and bias torque."""
+    from adaptive_joint_ctrl.core.controller_specs import with_controller
+    from adaptive_joint_ctrl.core.scenario import arm_controller_builders
+
+    scenario = CONTROLLER_CASES[case]()
+    if scenario.model_kind in (*ARMS, "puma560"):
+        scenario, _ = with_controller(scenario, "computed_torque")
+    else:
+        scenario = scenario.with_overrides({"controller": {"type": "computed_torque"}})
+    offline = arm_controller_builders()["computed_torque"](scenario).model
+    model = controller_model(scenario)
+    assert getattr(model, "engine", "pinocchio") == "pinocchio"
+    conditions = PlantConditions(scenario.initial_conditions.payload_kg)
+    x = scenario.initial_state()
+    n = len(x) // 2
+    q = tuple(np.asarray(x[:n]) + np.linspace(-0.3, 0.3, n))
+    qd = tuple(np.linspace(-1.0, 1.0, n))
+    assert np.array_equal(model.mass_matrix(q, conditions),
+                          offline.mass_matrix(q, conditions))
+    assert np.array_equal(model.bias_torque(q, qd, conditions),
+                          offline.bias_torque(q, qd, conditions))
+
+
 def test_mujoco_joint_limits_stop_a_joint_at_its_range():
     """Joint 4 pushed towards its upper limit for 0.5 s: through it without MuJoCo's limit
     constraints (the default, as the Pinocchio engine), stopped at it with them."""

@@ -97,7 +97,7 @@ def model_param() -> ParameterSpec:
     """The arm model, read first: the joint names' default is its joints."""
     return ParameterSpec("model", DEFAULT_MODEL, "arm model: puma560_2link (thesis eq. 4.1), "
                          "puma560 (six joints), ur5, panda (example-robot-data's URDFs) or "
-                         "urdf (the file urdf_path; plant_sim only)", choices=MODELS,
+                         "urdf (the file urdf_path)", choices=MODELS,
                          read_only=True)
 
 
@@ -213,6 +213,13 @@ def _arm_file_params() -> tuple[ParameterSpec, ...]:
     )
 
 
+def _armature_param() -> ParameterSpec:
+    return ParameterSpec("armature", "", "URDF arms: armature of the joints the file gives "
+                         "none, kg m^2, a number or a YAML/JSON mapping of joint name to "
+                         "number; empty: the arm's (0.1 for ur5 and panda, 0 for a URDF file)",
+                         read_only=True)
+
+
 def plant_arm_params() -> tuple[ParameterSpec, ...]:
     """What fixes the plant's joints, which the node reads first: the model and, for a
     URDF file, the file and the joints locked out of the arm
@@ -231,10 +238,7 @@ def plant_params(model: str = DEFAULT_MODEL, joint_names: Sequence[str] | None =
         ParameterSpec("joint_names", list(names), "joints, model order "
                       "(default: the model's)", read_only=True),
         *_model_params("model"),
-        ParameterSpec("armature", "", "URDF arms: armature of the joints the file gives "
-                      "none, kg m^2, a number or a YAML/JSON mapping of joint name to number; "
-                      "empty: the arm's (0.1 for ur5 and panda, 0 for a URDF file)",
-                      read_only=True),
+        _armature_param(),
         ParameterSpec("engine", DEFAULT_ENGINE, "what integrates the arm: pinocchio (this "
                       "package's RK4) or mujoco (MuJoCo's RK4; not puma560_2link)",
                       choices=ENGINES, read_only=True),
@@ -311,9 +315,14 @@ def plant_params(model: str = DEFAULT_MODEL, joint_names: Sequence[str] | None =
 def plant_node_params(arm: Mapping[str, Any] | None = None) -> tuple[ParameterSpec, ...]:
     """``model_param`` and ``plant_params`` of the arm that the values of
     ``plant_arm_params`` name (``None``: the default model's)."""
+    return _arm_node_params(plant_params, arm)
+
+
+def _arm_node_params(params: Any, arm: Mapping[str, Any] | None) -> tuple[ParameterSpec, ...]:
+    """``model_param`` and ``params(model, joint_names)`` of the arm that the values of
+    ``plant_arm_params`` name (``None``: the default model's)."""
     names = None if arm is None else default_joint_names(arm)
-    return (model_param(), *plant_params(DEFAULT_MODEL if arm is None else arm["model"],
-                                         names))
+    return (model_param(), *params(DEFAULT_MODEL if arm is None else arm["model"], names))
 
 
 def plant_joint_params(n: int) -> tuple[ParameterSpec, ...]:
@@ -363,13 +372,20 @@ def reference_joint_params(joints: Sequence[str]) -> tuple[ParameterSpec, ...]:
 
 # --- computed_torque_controller -------------------------------------------------------
 
-def computed_torque_params(model: str = DEFAULT_MODEL) -> tuple[ParameterSpec, ...]:
-    """Parameters read once ``model`` (``model_param``) is known, before the joint
-    count."""
+def computed_torque_params(model: str = DEFAULT_MODEL,
+                           joint_names: Sequence[str] | None = None
+                           ) -> tuple[ParameterSpec, ...]:
+    """Parameters read once ``model`` (``model_param``) is known, before the joint count;
+    ``joint_names`` the arm's (default: the model's own). The arm's options are the
+    plant's (``plant_params``) but the engine: the controller's model is the Pinocchio
+    (or eq. 4.1) arm, whichever engine steps the plant."""
+    names = model_joint_names(model) if joint_names is None else joint_names
     return (
-        ParameterSpec("joint_names", list(model_joint_names(model)), "joints, model order "
+        *_arm_file_params(),
+        ParameterSpec("joint_names", list(names), "joints, model order "
                       "(default: the model's)", read_only=True),
         *_model_params("the controller's model"),
+        _armature_param(),
         ParameterSpec("model_knowledge", "exact", "exact: told the payload/gravity schedule; "
                       "nominal: no payload, nominal gravity", choices=MODEL_KNOWLEDGE,
                       read_only=True),
@@ -386,6 +402,13 @@ def computed_torque_params(model: str = DEFAULT_MODEL) -> tuple[ParameterSpec, .
         *guard_params(),
         *state_source_params(),
     )
+
+
+def computed_torque_node_params(arm: Mapping[str, Any] | None = None
+                                ) -> tuple[ParameterSpec, ...]:
+    """``model_param`` and ``computed_torque_params`` of the arm that the values of
+    ``plant_arm_params`` name (``None``: the default model's)."""
+    return _arm_node_params(computed_torque_params, arm)
 
 
 def computed_torque_joint_params(n: int) -> tuple[ParameterSpec, ...]:

@@ -216,15 +216,20 @@ def reference_values(scenario: Scenario) -> dict[str, Any]:
 CENTRALIZED_KNOWLEDGE = {"computed_torque": "exact", "computed_torque_nominal": "nominal"}
 
 
+# What only the plant's engine takes: the controller's model is the Pinocchio arm.
+ENGINE_ONLY = ("engine", "joint_limits")
+
+
 def computed_torque_values(scenario: Scenario) -> dict[str, Any]:
-    """ROS parameters of the computed-torque node for ``scenario``: the plant's model and
-    schedule (the exact model follows them), and each joint's gains."""
+    """ROS parameters of the computed-torque node for ``scenario``: the plant's arm with
+    its options (``_arm_values``, but the engine's) and schedule (the exact model follows
+    them), and each joint's gains."""
     plant = plant_values(scenario)
     gains = [joint_gains_from_params(scenario.controller_params[joint])
              for joint in scenario.joint_names]
     return {
         "joint_names": plant["joint_names"],
-        "model": plant["model"],
+        **{k: v for k, v in _arm_values(scenario).items() if k not in ENGINE_ONLY},
         **_model_params(scenario),
         "model_knowledge": CENTRALIZED_KNOWLEDGE[scenario.controller_type],
         **{key: plant[key] for key in ("payload_kg", "gravity_scale", "disturbances",
@@ -245,7 +250,7 @@ def node_values(scenario: Scenario) -> dict[str, dict[str, Any]]:
     sections = {PLANT_NODE: _file_entries(plant_values(scenario), plant_specs),
                 REFERENCE_NODE: _file_entries(reference_values(scenario), reference_specs)}
     if scenario.controller_type in CENTRALIZED_KNOWLEDGE:
-        specs = (model_param(), *computed_torque_params(scenario.model_kind),
+        specs = (model_param(), *computed_torque_params(joint_names=names),
                  *computed_torque_joint_params(len(names)))
         sections[COMPUTED_TORQUE_NODE] = _file_entries(computed_torque_values(scenario), specs)
         return sections

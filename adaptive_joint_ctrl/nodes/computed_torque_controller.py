@@ -11,6 +11,12 @@ the sample's stamp in the reference generator's streams on ``<joint>/reference``
 does for its joint. The ``LawOutput`` slots in the controller state are those documented in
 ``ComputedTorqueController``.
 
+Its model of the arm is the plant's arm, built from the plant's options (``model``,
+``urdf_path``, ``locked_joints``, ``armature``, ``payload_offset``, ``friction``,
+``model_params.*``; ``plant_sim.plant_config.arm_from_params``) but always on Pinocchio
+(or eq. 4.1 for the two-link arm): the plant's ``engine`` steps the arm, it does not
+change the model the controller inverts.
+
 ``model_knowledge`` chooses what the controller is told: ``exact`` uses the payload and
 gravity schedule given by ``payload_kg``, ``gravity_scale`` and ``disturbances`` (the
 plant's own parameters, so pass the same params file section values); ``nominal`` uses
@@ -42,8 +48,8 @@ from adaptive_joint_ctrl.interface import conversions, topics
 from adaptive_joint_ctrl.interface.conversions import BadInput, JointState
 from adaptive_joint_ctrl.interface.parameters import (
     computed_torque_joint_params,
-    computed_torque_params,
-    model_param,
+    computed_torque_node_params,
+    plant_arm_params,
 )
 from adaptive_joint_ctrl.interface.topics import Topic
 from adaptive_joint_ctrl.runtime import answer_sequencer as seq
@@ -54,8 +60,8 @@ from adaptive_joint_ctrl.runtime.joint_states_stream import SLOW, STREAM_KEYS, J
 from adaptive_joint_ctrl.runtime.node_process import spin_node
 from adaptive_joint_ctrl.runtime.params import declare
 from plant_sim.disturbances import DisturbanceSchedule, disturbance_from_dict
-from plant_sim.model import PlantConditions, Puma560Params
-from plant_sim.models import build_arm_model
+from plant_sim.model import PlantConditions
+from plant_sim.plant_config import arm_from_params
 
 
 def _schedule(cfg: dict[str, Any], joint_names: tuple[str, ...]) -> DisturbanceSchedule:
@@ -79,8 +85,9 @@ class ComputedTorqueControllerNode(ControllerNode):
 
     def __init__(self, node_name: str = topics.COMPUTED_TORQUE_NODE, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
-        cfg = declare(self, (model_param(),))
-        cfg.update(declare(self, computed_torque_params(cfg["model"])))
+        cfg = declare(self, plant_arm_params())
+        cfg.update(declare(self, [spec for spec in computed_torque_node_params(cfg)
+                                  if spec.name not in cfg]))
         self.joint_names = tuple(cfg["joint_names"])
         cfg.update(declare(self, computed_torque_joint_params(len(self.joint_names))))
         self._cfg = cfg
@@ -105,12 +112,7 @@ class ComputedTorqueControllerNode(ControllerNode):
                                  f"{len(cfg[name])}")
         gains = [JointGains(float(w), float(z), float(limit)) for w, z, limit in zip(
             cfg["natural_frequency"], cfg["damping_ratio"], cfg["effort_limits"])]
-        defaults = Puma560Params()
-        changed = {k.split(".", 1)[1]: v for k, v in cfg.items()
-                   if k.startswith("model_params.")
-                   and v != getattr(defaults, k.split(".", 1)[1])}
-        model = build_arm_model(cfg["model"], self.joint_names, changed,
-                                cfg["payload_offset"], cfg["friction"])
+        model = arm_from_params(cfg, self.joint_names)
         if cfg["model_knowledge"] == "exact":
             conditions_at = _schedule(cfg, self.joint_names).conditions_at
         else:
@@ -199,9 +201,9 @@ class ComputedTorqueControllerNode(ControllerNode):
 def help_parameters() -> dict[str, tuple]:
     """The computed-torque controller's parameters for ``--help``, the per-joint ones
     for the default model's joints."""
-    base = computed_torque_params()
+    base = computed_torque_node_params()
     joints = next(p.default for p in base if p.name == "joint_names")
-    return {"computed_torque_controller": (model_param(), *base,
+    return {"computed_torque_controller": (*base,
                                            *computed_torque_joint_params(len(joints)))}
 
 

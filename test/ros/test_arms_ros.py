@@ -102,3 +102,94 @@ def test_lockstep_of_mujoco_and_of_a_urdf_path_equals_the_offline_run(context, e
             (tmp_path / "offline" / file).read_bytes(), file
     metrics = json.loads((tmp_path / "online" / "metrics.json").read_text())
     assert metrics["engine"] == scenario.model.engine
+
+
+def ct_scenario(name: str, overrides: dict):
+    """``name`` cut to 0.2 s with ``overrides``, under the comparison's computed torque
+    of its arm (a URDF path takes the known arm's gains: the same joints)."""
+    from adaptive_joint_ctrl.core.controller_specs import with_controller
+    scenario, _ = with_controller(load_scenario(name, {"timing.duration_s": 0.2}),
+                                  "computed_torque")
+    return scenario.with_overrides(overrides)
+
+
+CT_CASES = {
+    "ur5_p3 on mujoco, its armature set": ("ur5_p3", {"plant.engine": "mujoco",
+                                                      "plant.armature": 0.2}),
+    "the panda as a URDF path": ("panda_p3", {
+        "plant.model": str(arm_urdf_path("panda")),
+        "plant.locked_joints": dict(ARM_CONFIGS["panda"].locked_joints),
+        "plant.armature": 0.1}),
+}
+
+
+def write_files(result, directory) -> None:
+    directory.mkdir()
+    write_timeseries_csv(result, directory / "timeseries.csv")
+    write_metrics_json(result, directory / "metrics.json")
+
+
+def assert_same_files(tmp_path) -> None:
+    for file in ("timeseries.csv", "metrics.json"):
+        assert (tmp_path / "online" / file).read_bytes() == \
+            (tmp_path / "offline" / file).read_bytes(), file
+
+
+@pytest.mark.parametrize("case", CT_CASES)
+def test_computed_torque_in_one_process_writes_the_offline_files(context, executor,
+                                                                 tmp_path, case):
+    """The computed-torque node inverts the offline controller's model of the arm (the
+    plant's options, on Pinocchio whatever the plant's engine): 0.2 s of lockstep give
+    the offline run's files, byte for byte."""
+    from adaptive_joint_ctrl.bringup.collector import RunCollector, result_from_record
+    from adaptive_joint_ctrl.interface.params_files import node_values
+    from adaptive_joint_ctrl.interface.system import controller_states
+    from adaptive_joint_ctrl.interface.topics import (
+        COMPUTED_TORQUE_NODE,
+        PLANT_NODE,
+        REFERENCE_NODE,
+    )
+    from adaptive_joint_ctrl.nodes.computed_torque_controller import (
+        ComputedTorqueControllerNode,
+    )
+    from adaptive_joint_ctrl.nodes.reference_generator import ReferenceGeneratorNode
+    from adaptive_joint_ctrl.testing import overrides
+    from plant_sim.plant_sim_node import PlantSimNode
+
+    scenario = ct_scenario(*CT_CASES[case])
+    params = node_values(scenario)
+    params[PLANT_NODE]["extra_subscribers"] = 1
+    collector = RunCollector(scenario.joint_names, scenario.timing.control_period_ns,
+                             context=context, controller_states=controller_states(scenario))
+    nodes = [ReferenceGeneratorNode(REFERENCE_NODE, context=context,
+                                    parameter_overrides=overrides(params[REFERENCE_NODE])),
+             ComputedTorqueControllerNode(context=context, parameter_overrides=overrides(
+                 params[COMPUTED_TORQUE_NODE])),
+             PlantSimNode(PLANT_NODE, context=context,
+                          parameter_overrides=overrides(params[PLANT_NODE]))]
+    for node in (collector, *nodes):
+        executor.add_node(node)
+    executor.spin_until_future_complete(collector.done, timeout_sec=120.0)
+    assert collector.done.done(), "the run did not finish in time"
+    assert getattr(nodes[1].controller.model, "engine", "pinocchio") == "pinocchio"
+    assert collector.bad_messages == 0
+    write_files(simulate(scenario), tmp_path / "offline")
+    write_files(result_from_record(collector.record, scenario), tmp_path / "online")
+    assert_same_files(tmp_path)
+
+
+@pytest.mark.skipif(executable("computed_torque_controller") is None,
+                    reason="executables not installed (pip install -e .)")
+def test_bringup_of_computed_torque_on_a_urdf_path_writes_the_offline_files(domain_id,
+                                                                            tmp_path):
+    """adaptive-joint-run's bring-up (a process per node) of computed torque on an arm
+    given as a URDF path: the run's files are the offline run's, byte for byte."""
+    scenario = ct_scenario(*CT_CASES["the panda as a URDF path"])
+    bringup = BringUp(scenario, tmp_path / "ros", record_bag=False, timeout_s=300.0,
+                      log=print)
+    online = bringup.run()
+    failed = {name: code for name, code in bringup.exit_codes.items() if code != 0}
+    assert not failed, failed
+    write_files(simulate(scenario), tmp_path / "offline")
+    write_files(online, tmp_path / "online")
+    assert_same_files(tmp_path)
