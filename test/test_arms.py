@@ -156,16 +156,18 @@ def test_generated_files_are_up_to_date():
             arm_scenarios.scenario_raw(name)
 
 
-def test_the_improved_law_takes_the_inertia_rule_on_its_ceilings_too():
+@pytest.mark.parametrize("name", ["panda_p3", "puma6_p1"])
+def test_the_improved_law_takes_the_inertia_rule_on_its_ceilings_too(name):
     """On the thesis shoulder (s = 1) the rule gives the variant's own defaults; on an
-    arm, the thesis law's gains of the scenario and both ceilings times s_j."""
+    arm (a URDF arm, the six-joint PUMA), the thesis law's gains of the scenario and both
+    ceilings times s_j, in the arm's comparison file."""
     from adaptive_joint_ctrl.core import gain_scaling
     from adaptive_joint_ctrl.core.improved import DEFAULT_GAIN_CEILING, DEFAULT_RATE_CEILING
-    shoulder = arm_scenarios.improved_law_gains(load_scenario("sim1_p1"))["shoulder"]
+    shoulder = gain_scaling.improved_law_gains(load_scenario("sim1_p1"))["shoulder"]
     assert (shoulder["gain_ceiling"], shoulder["rate_ceiling"]) == (DEFAULT_GAIN_CEILING,
                                                                     DEFAULT_RATE_CEILING)
-    scenario = load_scenario("panda_p3")
-    gains = arm_scenarios.improved_law_gains(scenario)
+    scenario = load_scenario(name)
+    gains = gain_scaling.improved_law_gains(scenario)
     for name, s in zip(scenario.joint_names, gain_scaling.inertia_scales(scenario)):
         own = dict(gains[name])
         assert own.pop("gain_ceiling") == pytest.approx(DEFAULT_GAIN_CEILING * s, rel=5e-3)

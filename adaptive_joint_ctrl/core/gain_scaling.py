@@ -18,7 +18,9 @@ digits.
 The baselines follow the same inertia: the PID by the two-link comparison's pole placement
 ``(s + w)^3`` on ``m = M_jj(q0)`` (docs/comparison.md), Seraji's rates scaled by ``s_j``
 like the thesis law's, computed torque with the two-link comparison's ``w`` and ``zeta``
-(it divides by the model's inertia itself).
+(it divides by the model's inertia itself). The improved variant (core/improved.py) takes
+the thesis law's gains and its two ceilings times the same ``s_j``
+(``improved_law_gains``).
 
 The disturbance-observer laws (core/adrc.py) take one model number per joint, the nominal
 inertia, and their bandwidths from the sampled loop (core/sampled_loop.py), over the
@@ -56,6 +58,7 @@ from typing import Any
 import numpy as np
 
 from adaptive_joint_ctrl.core.adrc import AdrcConfig, AdrcJointLaw, TdcConfig, TdcJointLaw
+from adaptive_joint_ctrl.core.improved import DEFAULT_GAIN_CEILING, DEFAULT_RATE_CEILING
 from adaptive_joint_ctrl.core.sampled_loop import spectral_radius
 from adaptive_joint_ctrl.core.scenario import Scenario, list_scenarios, load_scenario
 from plant_sim.disturbances import PayloadChange, PlantConditions
@@ -142,6 +145,20 @@ def thesis_law_gains(scenario: Scenario) -> dict[str, dict[str, Any]]:
     """The thesis law's parameters per joint of ``scenario``, by the rule above."""
     _, base = thesis_reference()
     return {name: scaled_thesis_params(s, base)
+            for name, s in zip(scenario.joint_names, inertia_scales(scenario))}
+
+
+def improved_law_gains(scenario: Scenario) -> dict[str, dict[str, Any]]:
+    """The improved variant's parameters per joint (core/improved.py): the thesis law's
+    by the rule above (``thesis_law_gains``), and its two ceilings, which produce torque
+    too (``G_max``, N m, and ``H_max``, N m/s, per unit of r), times the same ``s_j``
+    from their defaults, to 3 significant digits. The normalisation factors
+    ``1 / (1 + G / G_max)`` and ``1 / (1 + H / H_max)`` are then the thesis shoulder's on
+    every joint; the leakage (1/s) and the integration rule stay the variant's defaults."""
+    gains = thesis_law_gains(scenario)
+    return {name: {**gains[name],
+                   "gain_ceiling": round_significant(DEFAULT_GAIN_CEILING * s),
+                   "rate_ceiling": round_significant(DEFAULT_RATE_CEILING * s)}
             for name, s in zip(scenario.joint_names, inertia_scales(scenario))}
 
 

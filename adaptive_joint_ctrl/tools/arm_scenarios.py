@@ -11,8 +11,8 @@ Usage::
     .venv/bin/python -m adaptive_joint_ctrl.tools.arm_scenarios --write   # rewrite
     .venv/bin/python -m adaptive_joint_ctrl.tools.arm_scenarios --check   # 1 if stale
 
-The comparison's controllers are the six-joint PUMA's rules, and the improved variant
-(``improved_law_gains``).
+The comparison's controllers are the six-joint PUMA's rules, the improved variant's
+included (``gain_scaling.improved_law_gains``).
 
 Another arm is one more entry of ``ARMS``: its model (``plant.model``: a known arm or a
 URDF path), a start and a goal pose, the payload and the random torque's amplitude.
@@ -218,30 +218,6 @@ def scenario_text(name: str) -> str:
                                             default_flow_style=None)
 
 
-def improved_law_gains(scenario: Scenario) -> dict[str, dict[str, Any]]:
-    """The improved variant's parameters per joint (core/improved.py): the thesis law's
-    by the inertia rule (``gain_scaling.thesis_law_gains``), and its two ceilings, which
-    produce torque too (``G_max``, N m, and ``H_max``, N m/s, per unit of r), times the
-    same ``s_j`` from their defaults, to 3 significant digits. The normalisation factors
-    ``1 / (1 + G / G_max)`` and ``1 / (1 + H / H_max)`` are then the thesis shoulder's on
-    every joint; the leakage (1/s) and the integration rule stay the variant's defaults."""
-    gains = gain_scaling.thesis_law_gains(scenario)
-    return {name: {**gains[name],
-                   "gain_ceiling": gain_scaling.round_significant(DEFAULT_GAIN_CEILING * s),
-                   "rate_ceiling": gain_scaling.round_significant(DEFAULT_RATE_CEILING * s)}
-            for name, s in zip(scenario.joint_names, gain_scaling.inertia_scales(scenario))}
-
-
-def controllers_raw(scenario: Scenario) -> dict[str, Any]:
-    """The comparison's controllers on ``scenario``'s arm: the six-joint PUMA's
-    (``puma6_scenarios.controllers_raw``), and the improved variant after the thesis law
-    (``improved_law_gains``)."""
-    entries = list(puma6_scenarios.controllers_raw(scenario)["controllers"])
-    improved = {"name": "improved", "type": "improved_adaptive",
-                "joints": improved_law_gains(scenario)}
-    return {"controllers": [entries[0], improved, *entries[1:]]}
-
-
 def controllers_text(arm: str) -> str:
     """``controllers_<arm>.yaml``: the six-joint PUMA's comparison rules on this arm, and
     the improved variant by the inertia rule."""
@@ -253,8 +229,9 @@ def controllers_text(arm: str) -> str:
               "improved variant with the thesis law's gains and its gain_ceiling and "
               f"rate_ceiling ({DEFAULT_GAIN_CEILING:g} N m, {DEFAULT_RATE_CEILING:g} N m/s) "
               "times s_j = M_jj(q0) / 13.4 kg m^2.")
-    return _header(header) + yaml.safe_dump(controllers_raw(scenario), sort_keys=False,
-                                            width=99, default_flow_style=None)
+    return _header(header) + yaml.safe_dump(puma6_scenarios.controllers_raw(scenario),
+                                            sort_keys=False, width=99,
+                                            default_flow_style=None)
 
 
 def generated_files() -> dict[Path, str]:
