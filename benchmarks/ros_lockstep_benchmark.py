@@ -384,6 +384,25 @@ def offline_split(scenario_name: str, n_steps: int) -> tuple[float, float]:
 # The arms of the joints part: two (the two-link arm, compiled RK4), six (the PUMA 560 on
 # Pinocchio) and seven joints (the Panda of example-robot-data on Pinocchio).
 
+def run_length_refusal(args: argparse.Namespace) -> str:
+    """Why a run length of ``args`` is shorter than a scenario it runs allows (its
+    disturbances fall outside the run), or ``""``."""
+    from joint_scaling import REALTIME_SCENARIO
+
+    lengths = [("--steps", args.steps / 1000.0, "sim4_all"),
+               ("--realtime-s", args.realtime_s, args.realtime_scenario),
+               ("--seconds", args.composed_realtime_s, args.realtime_scenario)]
+    for name in args.arms.split(","):
+        lengths += [("--steps", args.steps / 1000.0, name),
+                    ("--seconds", args.composed_realtime_s, REALTIME_SCENARIO.get(name, name))]
+    for option, seconds, scenario in lengths:
+        try:
+            load_scenario(scenario, {"timing.duration_s": seconds})
+        except ValueError as error:
+            return f"{option} {seconds:g} s: {error}"
+    return ""
+
+
 def realtime_row(label: str, figures: dict[str, float]) -> str:
     return (f"{label}: {figures['steps_per_wall_s']:.0f} ticks/s, deadline-miss rate "
             f"{figures['deadline_miss_rate']:.4f}, latency p50/p99/max "
@@ -464,6 +483,9 @@ def main() -> None:
                         help="SCHED_FIFO priority of the realtime runs repeated under it "
                         "(0: only the default scheduler); skipped where not permitted")
     args = parser.parse_args()
+    refused = run_length_refusal(args)
+    if refused:
+        parser.error(refused)
     os.environ.setdefault("ROS_DOMAIN_ID", "222")
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()}", flush=True)
