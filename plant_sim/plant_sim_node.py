@@ -152,8 +152,7 @@ class PlantSimNode(Node):
         self._applied_pub = publisher(self, topics.APPLIED_EFFORT, depth)
         self._disturbance_pub = publisher(self, topics.DISTURBANCE, depth)
         self.joint_index = {j: i for i, j in enumerate(self.joint_names)}
-        self._effort_readers = {j: cdr.JointStateReader((j,), ("effort",))
-                                for j in self.joint_names}
+        self._effort_readers = {j: cdr.EffortReader(j) for j in self.joint_names}
         self._joint_buffers = [cdr.JointStateBuffer((j,)) for j in self.joint_names
                                if not self.ros2_control]
         self._states_buffer = cdr.JointStateBuffer(self.joint_names)
@@ -220,11 +219,11 @@ class PlantSimNode(Node):
 
     def _on_serialized_effort(self, joint: str, data: bytes) -> None:
         try:
-            msg = self._effort_readers[joint].read(data)
+            stamp_ns, effort = self._effort_readers[joint].effort(data)
         except BadInput as error:
             self.diagnostics.bad_input(error.kind, f"{joint}/effort rejected: {error}")
             return
-        self._on_effort(joint, msg)
+        self.take_effort(joint, stamp_ns, effort)
 
     def _on_effort(self, joint: str, msg: JointState) -> None:
         try:

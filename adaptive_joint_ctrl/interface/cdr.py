@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import struct
 from collections.abc import Callable, Sequence
+from math import isfinite
 from operator import itemgetter
 from typing import Any, NamedTuple
 
@@ -33,15 +34,19 @@ from adaptive_joint_ctrl.interface.conversions import (
     OVERSIZED,
     BadInput,
     Clock,
+    JointSampleMsg,
     JointState,
     JointTrajectory,
     controller_state_values,
+    parse_effort,
+    parse_single_joint_state,
     reference_msg,
     time_to_ns,
 )
 
-__all__ = ["ClockBuffer", "clock_ns", "ControllerStateBuffer", "EffortBuffer", "JointStateBuffer",
-           "JointStateReader", "ReferenceChunkBuffer", "ReferenceChunkReader", "deserialize"]
+__all__ = ["ClockBuffer", "clock_ns", "ControllerStateBuffer", "EffortBuffer", "EffortReader",
+           "JointSampleReader", "JointStateBuffer", "JointStateReader", "ReferenceChunkBuffer",
+           "ReferenceChunkReader", "deserialize"]
 
 # The XCDR1 encapsulation header of a little-endian plain CDR sample, and of a big-endian
 # one, which rclpy's deserializer reads too.
@@ -281,24 +286,78 @@ class JointStateReader:
         # (lengths and alignment included), every string at its longest.
         self.max_bytes = 64 + MAX_NAME_BYTES + len(self._names) * (MAX_NAME_BYTES + 48)
 
+    def _own(self, data: bytes) -> tuple | None:
+        """``data`` unpacked when it has the reader's own shape, else None."""
+        if len(data) == self._struct.size:
+            values = self._struct.unpack(data)
+            if self._constants(values) == self._expected:
+                return values
+        return None
+
+    def _stamp_ns(self, values: tuple) -> int:
+        sec, nanosec = self._stamp(values)
+        return sec * NS_PER_S + nanosec
+
     def read(self, data: bytes) -> SerializedJointState | JointState:
         """``data`` as the parsers take it: a ``SerializedJointState`` for the reader's
         own shape, else rclpy's ``JointState``. Refused before any decoding: more than
         ``max_bytes`` (``oversized``), no CDR encapsulation (``malformed``)."""
+        values = self._own(data)
+        if values is not None:
+            position, velocity, effort = self._arrays
+            return SerializedJointState(_Header(_Stamp(*self._stamp(values))),
+                                        self._names, values[position],
+                                        values[velocity], values[effort])
         size = len(data)
-        if size == self._struct.size:
-            values = self._struct.unpack(data)
-            if self._constants(values) == self._expected:
-                position, velocity, effort = self._arrays
-                return SerializedJointState(_Header(_Stamp(*self._stamp(values))),
-                                            self._names, values[position],
-                                            values[velocity], values[effort])
         if size > self.max_bytes:
             raise BadInput(OVERSIZED, f"{size} bytes, more than a JointState of "
                                       f"{len(self._names)} joints takes ({self.max_bytes})")
         if size < 4 or data[:2] not in (_CDR_LE, _CDR_BE):
             raise BadInput(MALFORMED, f"{size} bytes without a CDR encapsulation")
         return deserialize(data, JointState)
+
+
+class JointSampleReader(JointStateReader):
+    """Reads ``/<joint>/joint_state`` (one joint, as ``JointStateBuffer`` writes it) to a
+    validated sample. The reader's own shape already names the joint and carries one
+    position and one velocity, so of such a sample only the values are checked; any other
+    sample, and one with a non-finite value, goes through
+    ``conversions.parse_single_joint_state``, whose verdict it gets."""
+
+    def __init__(self, joint: str) -> None:
+        super().__init__((joint,))
+        self.joint = joint
+        self._position = self._arrays[0].start
+        self._velocity = self._arrays[1].start
+
+    def sample(self, data: bytes) -> JointSampleMsg:
+        """The sample of ``data``; ``BadInput`` as ``parse_single_joint_state`` refuses."""
+        values = self._own(data)
+        if values is not None:
+            position, velocity = values[self._position], values[self._velocity]
+            if isfinite(position) and isfinite(velocity):
+                return JointSampleMsg(self._stamp_ns(values), position, velocity)
+        return parse_single_joint_state(self.read(data), self.joint)
+
+
+class EffortReader(JointStateReader):
+    """Reads ``/<joint>/effort`` (as ``EffortBuffer`` writes it) to ``(stamp_ns, effort)``,
+    checking only the value of a sample of its own shape, as ``JointSampleReader``;
+    any other goes through ``conversions.parse_effort``."""
+
+    def __init__(self, joint: str) -> None:
+        super().__init__((joint,), ("effort",))
+        self.joint = joint
+        self._effort = self._arrays[2].start
+
+    def effort(self, data: bytes) -> tuple[int, float]:
+        """The stamp (ns) and effort (N m) of ``data``; ``BadInput`` as ``parse_effort``."""
+        values = self._own(data)
+        if values is not None:
+            effort = values[self._effort]
+            if isfinite(effort):
+                return self._stamp_ns(values), effort
+        return parse_effort(self.read(data), self.joint)
 
 
 # --- reference chunks -------------------------------------------------------------------

@@ -88,7 +88,7 @@ class JointControllerNode(ControllerNode):
                     error_keys=(SLOW,), reference_check=self._reference_check)
         if self._hardware:
             self.sequencer = hardware_stamps.HardwareSequencer(period_ns, own["stamp_jitter"])
-        self._state_reader = cdr.JointStateReader((self.joint,))
+        self._state_reader = cdr.JointSampleReader(self.joint)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.get_logger().info(
             f"joint {self.joint!r}, {self.controller_type}, dt = {self._dt} s; "
@@ -209,8 +209,7 @@ class JointControllerNode(ControllerNode):
 
     def _on_serialized_state(self, data: bytes) -> None:
         try:
-            msg = self._state_reader.read(data)
-            sample = conversions.parse_single_joint_state(msg, self.joint)
+            sample = self._state_reader.sample(data)
         except BadInput as error:
             self.diagnostics.bad_input(error.kind, f"joint_state rejected: {error}")
             return
