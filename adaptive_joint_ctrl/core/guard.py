@@ -191,6 +191,11 @@ def state_refusal(positions: Sequence[float], velocities: Sequence[float],
 
 def reference_refusal(ref: ReferenceSample, bounds: StepBounds) -> Refusal | None:
     """Why a reference point must not be taken, or None."""
+    # One comparison chain for every point of a reference; NaN fails every comparison.
+    if (abs(ref.position) <= bounds.reference_position
+            and abs(ref.velocity) <= bounds.reference_velocity
+            and abs(ref.acceleration) <= bounds.reference_acceleration):
+        return None
     return values_refusal((("reference_position", ref.position),
                            ("reference_velocity", ref.velocity),
                            ("reference_acceleration", ref.acceleration)), bounds)

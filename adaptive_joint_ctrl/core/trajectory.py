@@ -113,7 +113,19 @@ class Trajectory:
 
     def __init__(self, points: Sequence[TrajectoryPoint]) -> None:
         _check(points)
-        self._points = list(points)
+        self._build(list(points))
+
+    @classmethod
+    def of_checked(cls, points: list[TrajectoryPoint]) -> Trajectory:
+        """A trajectory of ``points`` that its caller has checked against the conditions
+        above as it read them (``conversions.parse_trajectory``), so that each point
+        entering from a message is checked once. ``points`` is kept, not copied."""
+        trajectory = cls.__new__(cls)
+        trajectory._build(points)
+        return trajectory
+
+    def _build(self, points: list[TrajectoryPoint]) -> None:
+        self._points = points
         self._times = [p.time_ns for p in self._points]
         # The reference at every stored instant, as given where given: a caller on the
         # hot path takes an exact point with one dict lookup.

@@ -318,7 +318,8 @@ def parse_trajectory(msg: JointTrajectory, joint: str, now_ns: int = 0) -> Traje
     ``time_from_start`` count from ``now_ns`` (the controller's current time); any other
     stamp is the absolute time they count from. Points carry positions, optionally
     velocities, optionally accelerations, the same fields in every point
-    (core/trajectory.py fills in the rest).
+    (core/trajectory.py fills in the rest). The points are checked here, as they are
+    read, against every condition of a ``Trajectory``, and only here.
     """
     _single_name(msg.joint_names, joint, "trajectory")
     if not msg.points:
@@ -332,13 +333,14 @@ def parse_trajectory(msg: JointTrajectory, joint: str, now_ns: int = 0) -> Traje
             raise BadInput(BAD_ARRAYS, f"trajectory point {index} carries other fields than "
                                        "point 0; every point needs the same")
         values = (point.positions[0], *point.velocities, *point.accelerations)
-        _finite(values, f"trajectory point {index}")
+        if not all(map(math.isfinite, values)):
+            _finite(values, f"trajectory point {index}")
         t_ns = start_ns + duration_to_ns(point.time_from_start)
         if points and t_ns <= points[-1].time_ns:
             raise BadInput(STALE_STAMP, f"trajectory point {index} is not later than the "
                                         f"point before it")
         points.append(TrajectoryPoint(t_ns, *values))
-    return Trajectory(points)
+    return Trajectory.of_checked(points)
 
 
 # --- diagnostics ----------------------------------------------------------------------
