@@ -152,7 +152,7 @@ class PlantSimNode(Node):
         self._applied_pub = publisher(self, topics.APPLIED_EFFORT, depth)
         self._disturbance_pub = publisher(self, topics.DISTURBANCE, depth)
         self.joint_index = {j: i for i, j in enumerate(self.joint_names)}
-        self._effort_readers = {j: cdr.EffortReader(j) for j in self.joint_names}
+        self._effort_readers = {j: cdr.JointSampleReader(j, ("effort",)) for j in self.joint_names}
         self._joint_buffers = [cdr.JointStateBuffer((j,)) for j in self.joint_names
                                if not self.ros2_control]
         self._states_buffer = cdr.JointStateBuffer(self.joint_names)

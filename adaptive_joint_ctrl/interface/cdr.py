@@ -26,6 +26,7 @@ from rclpy.serialization import deserialize_message
 
 from adaptive_joint_ctrl.core.law import LawOutput
 from adaptive_joint_ctrl.core.reference import ReferenceSample
+from adaptive_joint_ctrl.core.trajectory import Trajectory, TrajectoryPoint
 from adaptive_joint_ctrl.interface.conversions import (
     CONTROLLER_STATE_FIELDS,
     JOINT_STATE_ARRAYS,
@@ -40,11 +41,12 @@ from adaptive_joint_ctrl.interface.conversions import (
     controller_state_values,
     parse_effort,
     parse_single_joint_state,
+    parse_trajectory,
     reference_msg,
     time_to_ns,
 )
 
-__all__ = ["ClockBuffer", "clock_ns", "ControllerStateBuffer", "EffortBuffer", "EffortReader",
+__all__ = ["ClockBuffer", "clock_ns", "ControllerStateBuffer", "EffortBuffer",
            "JointSampleReader", "JointStateBuffer", "JointStateReader", "ReferenceChunkBuffer",
            "ReferenceChunkReader", "deserialize"]
 
@@ -318,20 +320,19 @@ class JointStateReader:
 
 
 class JointSampleReader(JointStateReader):
-    """Reads ``/<joint>/joint_state`` (one joint, as ``JointStateBuffer`` writes it) to a
-    validated sample. The reader's own shape already names the joint and carries one
-    position and one velocity, so of such a sample only the values are checked; any other
-    sample, and one with a non-finite value, goes through
-    ``conversions.parse_single_joint_state``, whose verdict it gets."""
+    """Reads one joint's per-step ``JointState`` as ``JointStateBuffer`` writes it: its state
+    (``sample``) or, with ``fields=("effort",)``, its effort (``effort``). The reader's own
+    shape already names the joint and sizes every array, so of such a sample only the
+    values are checked (finite); any other sample, and a non-finite value, goes through the
+    parser of ``conversions``, whose verdict it gets."""
 
-    def __init__(self, joint: str) -> None:
-        super().__init__((joint,))
+    def __init__(self, joint: str, fields: tuple[str, ...] = JOINT_STATE_ARRAYS) -> None:
+        super().__init__((joint,), fields)
         self.joint = joint
-        self._position = self._arrays[0].start
-        self._velocity = self._arrays[1].start
+        self._position, self._velocity, self._effort = (a.start for a in self._arrays)
 
     def sample(self, data: bytes) -> JointSampleMsg:
-        """The sample of ``data``; ``BadInput`` as ``parse_single_joint_state`` refuses."""
+        """The state of ``data``; ``BadInput`` as ``parse_single_joint_state`` refuses."""
         values = self._own(data)
         if values is not None:
             position, velocity = values[self._position], values[self._velocity]
@@ -339,24 +340,11 @@ class JointSampleReader(JointStateReader):
                 return JointSampleMsg(self._stamp_ns(values), position, velocity)
         return parse_single_joint_state(self.read(data), self.joint)
 
-
-class EffortReader(JointStateReader):
-    """Reads ``/<joint>/effort`` (as ``EffortBuffer`` writes it) to ``(stamp_ns, effort)``,
-    checking only the value of a sample of its own shape, as ``JointSampleReader``;
-    any other goes through ``conversions.parse_effort``."""
-
-    def __init__(self, joint: str) -> None:
-        super().__init__((joint,), ("effort",))
-        self.joint = joint
-        self._effort = self._arrays[2].start
-
     def effort(self, data: bytes) -> tuple[int, float]:
         """The stamp (ns) and effort (N m) of ``data``; ``BadInput`` as ``parse_effort``."""
         values = self._own(data)
-        if values is not None:
-            effort = values[self._effort]
-            if isfinite(effort):
-                return self._stamp_ns(values), effort
+        if values is not None and isfinite(values[self._effort]):
+            return self._stamp_ns(values), values[self._effort]
         return parse_effort(self.read(data), self.joint)
 
 
@@ -453,10 +441,8 @@ class ReferenceChunkReader:
         self._shapes[n_points] = shape
         return shape
 
-    def read(self, data: bytes) -> SerializedTrajectory | JointTrajectory:
-        """``data`` as ``parse_trajectory`` takes it: a ``SerializedTrajectory`` for a
-        chunk of the reader's shape, else rclpy's ``JointTrajectory`` (``BadInput``
-        ``malformed`` for bytes that are none)."""
+    def _own(self, data: bytes) -> tuple[tuple, tuple, list] | None:
+        """A chunk of the reader's shape unpacked, with its stamp's and points' slots."""
         if len(data) > self._count_offset + 4 and data[:2] == _CDR_LE:
             (n_points,) = _LENGTH.unpack_from(data, self._count_offset)
             shape = self._shapes.get(n_points)
@@ -464,12 +450,44 @@ class ReferenceChunkReader:
                     and len(self._shapes) < self._max_shapes):
                 shape = self._shape(n_points)
             if shape is not None and len(data) == shape[0].size:
-                layout, constants, expected, (sec, nanosec), points = shape
+                layout, constants, expected, stamp, points = shape
                 values = layout.unpack(data)
                 if constants(values) == expected:
-                    return SerializedTrajectory(_Header(_Stamp(values[sec], values[nanosec])),
-                                                self._names, _chunk_points(values, points))
-        return deserialize(data, JointTrajectory)
+                    return values, stamp, points
+        return None
+
+    def read(self, data: bytes) -> SerializedTrajectory | JointTrajectory:
+        """``data`` as ``parse_trajectory`` takes it: a ``SerializedTrajectory`` for a
+        chunk of the reader's shape, else rclpy's ``JointTrajectory`` (``BadInput``
+        ``malformed`` for bytes that are none)."""
+        own = self._own(data)
+        if own is None:
+            return deserialize(data, JointTrajectory)
+        values, (sec, nanosec), points = own
+        return SerializedTrajectory(_Header(_Stamp(values[sec], values[nanosec])),
+                                    self._names, _chunk_points(values, points))
+
+    def trajectory(self, data: bytes, now_ns: int = 0) -> Trajectory:
+        """``parse_trajectory(self.read(data), joint, now_ns)``. A chunk of the reader's
+        shape names the joint and carries full points, so only its values (finite) and
+        times (increasing) are checked, each point once; any other sample, and a chunk
+        that fails either check, goes through the parser, whose verdict it gets."""
+        own = self._own(data)
+        if own is not None:
+            values, (sec, nanosec), slots = own
+            stamp_ns = values[sec] * NS_PER_S + values[nanosec]
+            start_ns = now_ns if stamp_ns == 0 else stamp_ns
+            points: list[TrajectoryPoint] = []
+            for p, v, a, s, n in slots:
+                t_ns = start_ns + values[s] * NS_PER_S + values[n]
+                if points and t_ns <= points[-1].time_ns:
+                    break
+                if not (isfinite(values[p]) and isfinite(values[v]) and isfinite(values[a])):
+                    break
+                points.append(TrajectoryPoint(t_ns, values[p], values[v], values[a]))
+            else:
+                return Trajectory.of_checked(points)
+        return parse_trajectory(self.read(data), self._joint, now_ns)
 
 
 def _chunk_points(values: tuple, points: list[tuple[int, ...]]

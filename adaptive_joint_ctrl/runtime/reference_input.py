@@ -179,19 +179,19 @@ class ReferenceInput:
     def _take_serialized(self, data: bytes) -> None:
         if self._oversized(data, MAX_CHUNK_POINTS, "reference chunk"):
             return
-        try:
-            msg = self._chunk_reader.read(data)
-        except BadInput as error:
-            self._diagnostics.bad_input(error.kind, f"reference rejected: {error}")
-            return
-        self.take(msg, True)
+        self._take_parsed(lambda now: self._chunk_reader.trajectory(data, now), True)
 
     def take(self, msg: conversions.JointTrajectory, from_stream: bool) -> None:
         """A trajectory message from the stream (``from_stream``) or sent by hand."""
+        self._take_parsed(lambda now: conversions.parse_trajectory(msg, self.joint, now),
+                          from_stream)
+
+    def _take_parsed(self, parse: Callable[[int], Trajectory], from_stream: bool) -> None:
+        """The trajectory ``parse(now_ns)`` gives, checked against the bounds."""
         what = "reference" if from_stream else "joint_trajectory"
         now = self._now_ns()
         try:
-            new = conversions.parse_trajectory(msg, self.joint, now)
+            new = parse(now)
             self._check_points(new)
         except (BadInput, ValueError) as error:
             kind = error.kind if isinstance(error, BadInput) else conversions.BAD_ARRAYS

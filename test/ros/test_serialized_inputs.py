@@ -127,6 +127,32 @@ def test_a_shape_reader_gives_what_rclpy_gives(reader, sec, nanosec, frame_id, n
         assert a == b or (str(a) == str(b)), (parse.__name__, a, b)
 
 
+SAMPLE_READERS = {"state": cdr.JointSampleReader("shoulder"),
+                  "effort": cdr.JointSampleReader("shoulder", ("effort",))}
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.sampled_from(sorted(READERS)), st.integers(-2**31, 2**31 - 1),
+       st.integers(0, 2**32 - 1), st.sampled_from(["", "f"]),
+       st.sampled_from([["shoulder"], ["elbow"], ["shoulde"], [], ["shoulder", "elbow"]]),
+       st.lists(floats, max_size=2), st.lists(floats, max_size=2), st.lists(floats, max_size=2))
+def test_a_sample_reader_gives_the_parser_s_verdict(reader, sec, nanosec, frame_id, name,
+                                                    position, velocity, effort):
+    """The readers that check only the values of their own shape: on that shape (NaN and
+    infinities included) and every nearby other, the sample or the refusal that the
+    parser gives on rclpy's ``deserialize_message``."""
+    data = serialize_message(joint_state(sec, nanosec, frame_id, name, position, velocity,
+                                         effort))
+    theirs = deserialize_message(data, JointState)
+    if reader == "state":
+        ours = verdict(lambda d, _: SAMPLE_READERS[reader].sample(d), data, "shoulder")
+        expected = verdict(conversions.parse_single_joint_state, theirs, "shoulder")
+    else:
+        ours = verdict(lambda d, _: SAMPLE_READERS[reader].effort(d), data, "shoulder")
+        expected = verdict(conversions.parse_effort, theirs, "shoulder")
+    assert ours == expected or str(ours) == str(expected), (ours, expected)
+
+
 def test_a_shape_reader_takes_its_own_shape_in_one_unpack_and_refuses_garbage(monkeypatch):
     state = cdr.JointStateBuffer(("shoulder",)).fill(7, (0.5,), (-0.25,), (1.0,))
     effort = cdr.EffortBuffer("shoulder").effort(2**40, -3.0)
@@ -228,6 +254,12 @@ def test_the_chunk_reader_gives_what_rclpy_gives(sec, nanosec, frame_id, joint_n
         except BadInput as error:
             return error.kind, str(error)
     assert parsed(ours) == parsed(theirs)
+    # The reader's own trajectory, built with one check of each point: the same again.
+    try:
+        direct = repr(cdr.ReferenceChunkReader("shoulder").trajectory(data, 5).points)
+    except BadInput as error:
+        direct = error.kind, str(error)
+    assert direct == parsed(theirs)
 
 
 def test_the_chunk_reader_keeps_a_bounded_number_of_shapes():
