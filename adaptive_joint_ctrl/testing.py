@@ -25,9 +25,10 @@ from rclpy.parameter import Parameter
 
 from adaptive_joint_ctrl.core.scenario import Scenario
 from adaptive_joint_ctrl.interface.params_files import mux_values, node_values
-from adaptive_joint_ctrl.interface.system import uses_gatherer
+from adaptive_joint_ctrl.interface.system import controller_states, is_centralized, uses_gatherer
 from adaptive_joint_ctrl.interface.topics import (
     CLOCK_REMAP,
+    COMPUTED_TORQUE_NODE,
     EFFORT_MUX_NODE,
     PLANT_NODE,
     REFERENCE_NODE,
@@ -102,8 +103,9 @@ def node_arguments(namespace: str = "") -> list[str]:
 def scenario_nodes(scenario: Scenario, context: Context,
                    changes: dict[str, dict[str, Any]] | None = None,
                    extra_readers: int = 0, namespace: str = "") -> dict[str, Any]:
-    """Plant, reference generator and one controller per joint for ``scenario`` (and
-the gatherer ``effort_command_mux`` on its ``interface: ros2_control``).
+    """Plant, reference generator and one controller per joint for ``scenario`` (one
+computed-torque node for a centralized law; and the gatherer ``effort_command_mux`` on
+its ``interface: ros2_control``).
 
     Parameters come from the scenario as in its ROS params file, with
     ``extra_subscribers = extra_readers`` for the plant and the controllers (a test's
@@ -115,14 +117,23 @@ the gatherer ``effort_command_mux`` on its ``interface: ros2_control``).
     from plant_sim.plant_sim_node import PlantSimNode
 
     params = node_values(scenario)
-    for name in (PLANT_NODE, *map(controller_node_name, scenario.joint_names)):
+    controllers = [] if is_centralized(scenario) else scenario.joint_names
+    for name in (PLANT_NODE, *map(controller_node_name, controllers)):
         params[name]["extra_subscribers"] = extra_readers
     for node, values in (changes or {}).items():
         params[node].update(values)
     options = {"context": context, "cli_args": node_arguments(namespace)}
     nodes = {REFERENCE_NODE: ReferenceGeneratorNode(
         REFERENCE_NODE, parameter_overrides=overrides(params[REFERENCE_NODE]), **options)}
-    for joint in scenario.joint_names:
+    if is_centralized(scenario):
+        from adaptive_joint_ctrl.nodes.computed_torque_controller import (
+            ComputedTorqueControllerNode,
+        )
+
+        nodes[COMPUTED_TORQUE_NODE] = ComputedTorqueControllerNode(
+            COMPUTED_TORQUE_NODE, parameter_overrides=overrides(params[COMPUTED_TORQUE_NODE]),
+            **options)
+    for joint in controllers:
         name = controller_node_name(joint)
         nodes[name] = JointControllerNode(name, parameter_overrides=overrides(params[name]),
                                           **options)
@@ -154,7 +165,7 @@ def run_in_one_executor(scenario: Scenario, context: Context, executor: Any,
     from adaptive_joint_ctrl.bringup.collector import RunCollector, result_from_record
 
     collector = RunCollector(scenario.joint_names, scenario.timing.control_period_ns,
-                             context=context)
+                             controller_states=controller_states(scenario), context=context)
     nodes = scenario_nodes(scenario, context, changes, extra_readers=1)
     for node in (collector, *nodes.values()):
         executor.add_node(node)

@@ -46,15 +46,23 @@ def missing_endpoints(plant: Any, extra: int, effort_subs: Sequence[Any],
     reader of each joint's state, and ``extra`` readers (a recorder, the bring-up's
     collector) of each record topic (``records``: ``joint_states``, ``applied_effort``,
     ``disturbance``), of ``joint_states`` one more per controller on the ros2_control
-    interface, where every controller reads it."""
+    interface, where every controller reads it: the plant's ``state_readers``, or one per
+    joint where it is 0."""
     missing = [f"a publisher on {sub.topic_name}" for sub in dict.fromkeys(effort_subs)
                if sub.get_publisher_count() < 1]
     missing += [f"a reader of {pub.topic_name}" for pub in joint_pubs
                 if pub.get_subscription_count() < 1]
-    wanted = [extra + len(plant.joint_names) * plant.ros2_control, extra, extra]
+    wanted = [extra + state_readers(plant) * plant.ros2_control, extra, extra]
     missing += [f"{n} readers of {pub.topic_name}" for n, pub in zip(wanted, records)
                 if pub.get_subscription_count() < n]
     return missing
+
+
+def state_readers(plant: Any) -> int:
+    """The controllers of ``plant``'s arm that read ``joint_states`` on the ros2_control
+    interface: its ``state_readers`` parameter, one per joint where that is 0."""
+    readers = plant.get_parameter("state_readers").value
+    return readers or len(plant.joint_names)
 
 
 class EffortCommands:

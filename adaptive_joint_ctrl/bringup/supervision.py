@@ -227,13 +227,14 @@ def recorded_topics(scenario: Scenario, namespace: str = "") -> list[str]:
     ``joint_states`` the recorder writes ``/tf``."""
     names = [*run_topics(scenario.joint_names, namespace),
              topics.resolve(topics.ROBOT_DESCRIPTION.name, namespace)]
+    dropped: set[str] = set()
+    added: list[str] = []
     if uses_gatherer(scenario):
-        states = {topics.resolve(topics.joint_state(j).name, namespace)
-                  for j in scenario.joint_names}
-        return [name for name in names if name not in states] + [
-            topics.resolve(topics.effort_commands().name, namespace)]
-    if not is_centralized(scenario):
-        return names
-    states = {topics.controller_state_name(j, namespace) for j in scenario.joint_names}
-    return [name for name in names if name not in states] + [
-        topics.resolve(state, namespace) for state in controller_states(scenario).values()]
+        dropped.update(topics.resolve(topics.joint_state(j).name, namespace)
+                       for j in scenario.joint_names)
+        added.append(topics.resolve(topics.effort_commands().name, namespace))
+    if is_centralized(scenario):
+        dropped.update(topics.controller_state_name(j, namespace) for j in scenario.joint_names)
+        added += [topics.resolve(state, namespace)
+                  for state in controller_states(scenario).values()]
+    return [name for name in names if name not in dropped] + added

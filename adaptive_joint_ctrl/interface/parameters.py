@@ -251,6 +251,10 @@ def plant_params(model: str = DEFAULT_MODEL, joint_names: Sequence[str] | None =
                       "<joint>/effort in; ros2_control: joint_states out as "
                       "joint_state_broadcaster, effort_controller/commands in as a "
                       "JointGroupEffortController", choices=PLANT_INTERFACES, read_only=True),
+        ParameterSpec("state_readers", 0, "ros2_control: the controllers reading "
+                      "joint_states that must have matched before the first step, besides "
+                      "extra_subscribers; 0 = one per joint (1: the computed-torque node)",
+                      0, 1000, read_only=True),
         _period("control period: the spacing of the state stamps"),
         ParameterSpec("plant_substeps", 4, "RK4 substeps per period", 1, 1000, read_only=True),
         ParameterSpec("plant_step", "auto", "RK4 period: compiled (plant_sim/_puma_rk4.c), "
@@ -420,4 +424,15 @@ def computed_torque_joint_params(n: int) -> tuple[ParameterSpec, ...]:
                       read_only=True),
         ParameterSpec("effort_limits", [0.0] * n, "effort clamp per joint, N m; 0 = none",
                       read_only=True),
+        *joint_limits_arrays(n),
     )
+
+
+def joint_limits_arrays(n: int) -> tuple[ParameterSpec, ...]:
+    """The joint controller's ``limits.*`` (``core.guard.JointLimits``) as arrays of one
+    entry per joint, for a node that serves ``n`` joints (each entry's range is checked
+    when the node builds the joint's limits)."""
+    return tuple(replace(spec, default=[spec.default] * n, type=None, min_value=None,
+                         max_value=None, read_only=True,
+                         description=f"{spec.description}; one entry per joint")
+                 for spec in specs_of(JointLimits, prefix="limits."))

@@ -159,6 +159,7 @@ def plant_values(scenario: Scenario) -> dict[str, Any]:
         **_model_params(scenario),
         "timing_mode": "lockstep",
         "interface": scenario.interface,
+        **state_readers_values(scenario),
         "control_period": timing.control_period_s,
         "plant_substeps": timing.plant_substeps,
         "duration": timing.duration_s,
@@ -193,6 +194,15 @@ def _sensor_and_delay_values(scenario: Scenario) -> dict[str, Any]:
     return values
 
 
+def state_readers_values(scenario: Scenario) -> dict[str, int]:
+    """The plant's ``state_readers`` where ``scenario``'s arm is on the ros2_control
+    interface with one computed-torque node reading ``joint_states`` (the plant's default
+    waits for one reader per joint)."""
+    if scenario.interface == ROS2_CONTROL and scenario.controller_type in CENTRALIZED_KNOWLEDGE:
+        return {"state_readers": 1}
+    return {}
+
+
 def reference_values(scenario: Scenario) -> dict[str, Any]:
     """ROS parameters of the reference generator for ``scenario``."""
     reference = scenario.raw["reference"]
@@ -223,11 +233,13 @@ ENGINE_ONLY = ("engine", "joint_limits")
 def computed_torque_values(scenario: Scenario) -> dict[str, Any]:
     """ROS parameters of the computed-torque node for ``scenario``: the plant's arm with
     its options (``_arm_values``, but the engine's) and schedule (the exact model follows
-    them), and each joint's gains."""
+    them), each joint's gains and, for a URDF arm, each joint's URDF limits (the joint
+    controllers' ``limits.*``, one entry per joint); ``joint_states`` on the ros2_control
+    interface."""
     plant = plant_values(scenario)
     gains = [joint_gains_from_params(scenario.controller_params[joint])
              for joint in scenario.joint_names]
-    return {
+    values = {
         "joint_names": plant["joint_names"],
         **{k: v for k, v in _arm_values(scenario).items() if k not in ENGINE_ONLY},
         **_model_params(scenario),
@@ -239,6 +251,12 @@ def computed_torque_values(scenario: Scenario) -> dict[str, Any]:
         "damping_ratio": [g.damping_ratio for g in gains],
         "effort_limits": [g.effort_limit for g in gains],
     }
+    if scenario.interface == ROS2_CONTROL:
+        values["state_interface"] = "joint_states"
+    limits = [urdf_limit_values(scenario, joint) for joint in scenario.joint_names]
+    for key in limits[0]:
+        values[key] = [joint_limits[key] for joint_limits in limits]
+    return values
 
 
 def node_values(scenario: Scenario) -> dict[str, dict[str, Any]]:

@@ -21,6 +21,7 @@ from adaptive_joint_ctrl.interface.params_files import (
     ROS2_CONTROL,
     mux_values,
     section_key,
+    state_readers_values,
 )
 
 
@@ -43,9 +44,6 @@ def arm_nodes(scenario: Scenario, plant: Mapping[str, Any] | None = None,
     ``computed_torque_controller`` for every joint, for a centralized law), the gatherer
     on the ros2_control interface, and the plant, in the order they are started, with
     the given overrides for each kind."""
-    if scenario.interface == ROS2_CONTROL and is_centralized(scenario):
-        raise ValueError(f"scenario {scenario.name}: interface ros2_control runs the joint "
-                         f"controllers; {scenario.controller_type} runs on per_joint only")
     nodes = [NodeLaunch("reference_generator", topics.REFERENCE_NODE, dict(reference or {}))]
     if is_centralized(scenario):
         # The computed-torque node waits for no count of readers of its answers.
@@ -58,13 +56,15 @@ def arm_nodes(scenario: Scenario, plant: Mapping[str, Any] | None = None,
     if uses_gatherer(scenario):
         nodes.append(NodeLaunch(topics.EFFORT_MUX_NODE, topics.EFFORT_MUX_NODE,
                                 {**mux_values(scenario), **(gatherer or {})}))
-    nodes.append(NodeLaunch("plant_sim", topics.PLANT_NODE, dict(plant or {})))
+    # A params file of the arm on per_joint, put on ros2_control by an override.
+    nodes.append(NodeLaunch("plant_sim", topics.PLANT_NODE,
+                            {**state_readers_values(scenario), **(plant or {})}))
     return nodes
 
 
 def interface_overrides(interface: str) -> tuple[dict[str, Any], dict[str, Any]]:
-    """The plant's and the joint controllers' overrides that put an arm whose params
-    file says otherwise on ``interface`` (``per_joint`` or ``ros2_control``)."""
+    """The plant's and the controllers' overrides that put an arm whose params file says
+    otherwise on ``interface`` (``per_joint`` or ``ros2_control``)."""
     if interface == ROS2_CONTROL:
         return ({"interface": ROS2_CONTROL},
                 {"state_interface": "joint_states"})
@@ -72,9 +72,10 @@ def interface_overrides(interface: str) -> tuple[dict[str, Any], dict[str, Any]]
 
 
 def uses_gatherer(scenario: Scenario) -> bool:
-    """Whether ``scenario``'s arm runs on the ros2_control interface: its joint
-    controllers' efforts reach the plant through ``effort_command_mux``."""
-    return scenario.interface == ROS2_CONTROL and not is_centralized(scenario)
+    """Whether ``scenario``'s arm runs on the ros2_control interface: its controllers'
+    efforts (the joint controllers' or the computed-torque node's) reach the plant
+    through ``effort_command_mux``."""
+    return scenario.interface == ROS2_CONTROL
 
 
 def is_centralized(scenario: Scenario) -> bool:

@@ -8,8 +8,11 @@ the sample's stamp in the reference generator's streams on ``<joint>/reference``
 (``runtime/reference_input.py``), runs one step of ``ComputedTorqueController``
 (core/computed_torque.py) and publishes each ``<joint>/effort`` and
 ``~/<joint>/controller_state`` stamped with the sample's stamp, as ``joint_controller``
-does for its joint. The ``LawOutput`` slots in the controller state are those documented in
-``ComputedTorqueController``.
+does for its joint. A reference point beyond its joint's URDF limits (the per-joint
+arrays ``limits.lower``, ``limits.upper``, ``limits.velocity``, entry ``j`` for
+``joint_names[j]``: the joint controllers' ``limits.*``) is refused, as that
+controller refuses it. The ``LawOutput`` slots in the controller state are those
+documented in ``ComputedTorqueController``.
 
 Its model of the arm is the plant's arm, built from the plant's options (``model``,
 ``urdf_path``, ``locked_joints``, ``armature``, ``payload_offset``, ``friction``,
@@ -41,8 +44,15 @@ from typing import Any
 import yaml
 
 from adaptive_joint_ctrl.core.computed_torque import ComputedTorqueController, JointGains
-from adaptive_joint_ctrl.core.guard import Refusal, arm_refusal
+from adaptive_joint_ctrl.core.guard import (
+    JointLimits,
+    Refusal,
+    arm_refusal,
+    limits_refusal,
+    reference_refusal,
+)
 from adaptive_joint_ctrl.core.law import LawOutput
+from adaptive_joint_ctrl.core.params import check_fields
 from adaptive_joint_ctrl.core.reference import ReferenceSample
 from adaptive_joint_ctrl.interface import conversions, topics
 from adaptive_joint_ctrl.interface.conversions import BadInput, JointState
@@ -74,6 +84,8 @@ def _schedule(cfg: dict[str, Any], joint_names: tuple[str, ...]) -> DisturbanceS
         raise ValueError(f"disturbances: {error}") from error
 
 
+# The per-joint arrays of each joint's URDF limits (``core.guard.JointLimits``).
+LIMIT_KEYS = ("limits.lower", "limits.upper", "limits.velocity")
 # Stamps whose joint samples are being gathered at once (a newer one drops the oldest).
 ASSEMBLED_STAMPS = 4
 
@@ -92,6 +104,7 @@ class ComputedTorqueControllerNode(ControllerNode):
         cfg.update(declare(self, computed_torque_joint_params(len(self.joint_names))))
         self._cfg = cfg
         self.controller = self._build_controller(cfg)
+        self._limits = self._joint_limits(cfg)
         self._hardware = cfg["state_interface"] == "joint_states"
         period_ns = int(round(cfg["control_period"] * 1e9))
         self._states_stream = JointStatesStream(self, period_ns, cfg["stamp_jitter"])
@@ -106,7 +119,7 @@ class ComputedTorqueControllerNode(ControllerNode):
 
     def _build_controller(self, cfg: dict[str, Any]) -> ComputedTorqueController:
         n = len(self.joint_names)
-        for name in ("natural_frequency", "damping_ratio", "effort_limits"):
+        for name in ("natural_frequency", "damping_ratio", "effort_limits", *LIMIT_KEYS):
             if len(cfg[name]) != n:
                 raise ValueError(f"{name} needs {n} values (one per joint), got "
                                  f"{len(cfg[name])}")
@@ -121,6 +134,21 @@ class ComputedTorqueControllerNode(ControllerNode):
             def conditions_at(_t: float) -> PlantConditions:
                 return nominal
         return ComputedTorqueController(model, gains, conditions_at)
+
+    def _joint_limits(self, cfg: dict[str, Any]) -> dict[str, JointLimits]:
+        """Each joint's URDF limits, from its entries of the ``limits.*`` arrays."""
+        limits = {}
+        for j, joint in enumerate(self.joint_names):
+            try:
+                limits[joint] = JointLimits(*(float(cfg[key][j]) for key in LIMIT_KEYS))
+                check_fields(limits[joint])
+            except ValueError as error:
+                raise ValueError(f"limits of joint {joint!r}: {error}") from error
+        return limits
+
+    def _reference_check_of(self, joint: str) -> Any:
+        limits = self._limits[joint]
+        return lambda ref: reference_refusal(ref, self._bounds) or limits_refusal(ref, limits)
 
     # --- inputs and the step ---------------------------------------------------------
 

@@ -147,6 +147,10 @@ class ControllerNode(LifecycleNode):
         """Zero the law's state; what the reset did, in one line."""
         raise NotImplementedError
 
+    def _reference_check_of(self, joint: str) -> Any:
+        """The check of ``joint``'s new reference points (``_setup``'s for every joint)."""
+        return self._reference_check
+
     def _forget_inputs(self) -> None:
         """Drop what the inputs besides the state hold (a coupled joint's samples)."""
 
@@ -202,7 +206,7 @@ class ControllerNode(LifecycleNode):
         self._inputs = {j: ReferenceInput(
             self, j, self.diagnostics, lambda: self._now_ns, self._on_reference,
             command_topic=self.command_topic,
-            check=self._reference_check) for j in self.joints}
+            check=self._reference_check_of(j)) for j in self.joints}
         self._readers_timer = self.create_timer(READERS_CHECK_S, self._check_readers,
                                                 clock=self._steady)
         self._watch = StateWatch(self, self.diagnostics, state_sub, self._state_timeout_s,

@@ -1,10 +1,11 @@
 """The ros2_control interface in one process: the plant presents joint_states and
-effort_controller/commands, the controllers read joint_states, the gatherer joins their
-efforts; a lockstep run is the offline run, and the plant's robot_description is there
-for a late reader."""
+effort_controller/commands, the controllers (the joint controllers, or the computed-torque
+node) read joint_states, the gatherer joins their efforts; a lockstep run is the offline
+run, and the plant's robot_description is there for a late reader."""
 
 from __future__ import annotations
 
+import pytest
 from numpy.testing import assert_array_equal
 from rclpy.node import Node
 from std_msgs.msg import String
@@ -12,17 +13,23 @@ from std_msgs.msg import String
 from adaptive_joint_ctrl.core.scenario import load_scenario
 from adaptive_joint_ctrl.core.simulation import simulate
 from adaptive_joint_ctrl.interface import topics
-from adaptive_joint_ctrl.interface.topics import EFFORT_MUX_NODE, PLANT_NODE
+from adaptive_joint_ctrl.interface.topics import (
+    COMPUTED_TORQUE_NODE,
+    EFFORT_MUX_NODE,
+    PLANT_NODE,
+)
 from adaptive_joint_ctrl.runtime.endpoints import qos_profile
 from adaptive_joint_ctrl.testing import run_in_one_executor, spin_until
 from plant_sim.models import build_arm_model
 from plant_sim.robot_description import urdf_for_model
 
 
-def test_a_lockstep_run_on_the_ros2_control_interface_is_the_offline_run(context,
+@pytest.mark.parametrize("controller", [None, {"type": "computed_torque"}])
+def test_a_lockstep_run_on_the_ros2_control_interface_is_the_offline_run(controller, context,
                                                                         executor):
-    scenario = load_scenario("sim4_all", {"timing.duration_s": 3.0,
-                                          "interface": "ros2_control"})
+    changes = {"timing.duration_s": 3.0, "interface": "ros2_control"}
+    scenario = load_scenario("sim4_all", {**changes, **({"controller": controller}
+                                                        if controller else {})})
     offline = simulate(scenario)
     nodes, collector, online = run_in_one_executor(
         scenario, context, executor, {PLANT_NODE: {"extra_subscribers": 1}})
@@ -38,8 +45,9 @@ def test_a_lockstep_run_on_the_ros2_control_interface_is_the_offline_run(context
     assert "/effort_controller/commands" in names
     assert not {f"/{j}/joint_state" for j in scenario.joint_names} & names
     for joint in scenario.joint_names:
-        controller = nodes[topics.controller_node_name(joint)]
+        controller = nodes.get(COMPUTED_TORQUE_NODE) or nodes[topics.controller_node_name(joint)]
         assert controller.count_subscribers(f"/{joint}/joint_state") == 0
+        assert controller.count_publishers(f"/{joint}/effort") == 1
     plant_reads = {t for t, _ in plant.get_subscriber_names_and_types_by_node(PLANT_NODE, "/")}
     assert "/effort_controller/commands" in plant_reads
     assert not {f"/{j}/effort" for j in scenario.joint_names} & plant_reads

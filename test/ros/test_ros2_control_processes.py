@@ -1,7 +1,8 @@
 """The ros2_control interface through real processes (``adaptive-joint-run --interface
-ros2_control``): the plant, the controllers and the gatherer run sim4_all in lockstep,
-byte for byte the offline run, and sim1_p3 in realtime; the loop between the plant and
-the controllers is joint_states and effort_controller/commands alone."""
+ros2_control``): the plant, the controllers (the joint controllers, or the computed-torque
+node) and the gatherer run sim4_all in lockstep, byte for byte the offline run, and
+sim1_p3 in realtime; the loop between the plant and the controllers is joint_states and
+effort_controller/commands alone."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ import pytest
 from rclpy.node import Node
 
 from adaptive_joint_ctrl.bringup.supervision import executable
+from adaptive_joint_ctrl.core.controller_specs import with_controller
 from adaptive_joint_ctrl.core.scenario import load_scenario
 from adaptive_joint_ctrl.core.simulation import simulate
 from adaptive_joint_ctrl.interface import topics
@@ -58,15 +60,23 @@ def _graph(node: Node, joints) -> dict[str, set[str]]:
             for name in names}
 
 
-def test_lockstep_sim4_all_is_the_offline_run_byte_for_byte(gatherer_installed, domain_id,
-                                                            tmp_path, context, executor):
+@pytest.mark.parametrize("controller", [None, "computed_torque"])
+def test_lockstep_sim4_all_is_the_offline_run_byte_for_byte(controller, gatherer_installed,
+                                                            domain_id, tmp_path, context,
+                                                            executor):
     scenario = load_scenario("sim4_all", {"timing.duration_s": 2.1})
+    args = ["sim4_all", "--duration", "2.1"]
+    if controller is not None:
+        scenario, _ = with_controller(scenario, controller)
+        args += ["--controller", controller]
+    # Each joint's effort comes from its controller, or all from the computed-torque node.
+    source = {j: topics.COMPUTED_TORQUE_NODE if controller else topics.controller_node_name(j)
+              for j in scenario.joint_names}
     watcher = Node("graph_watcher", context=context)
     executor.add_node(watcher)
     seen: dict[str, set[str]] = {}
     log_path = tmp_path / "run.log"
-    with log_path.open("w") as log, reaped(_run(["sim4_all", "--duration", "2.1"],
-                                                tmp_path / "run", log)) as proc:
+    with log_path.open("w") as log, reaped(_run(args, tmp_path / "run", log)) as proc:
         def record() -> bool:
             for name, ends in _graph(watcher, scenario.joint_names).items():
                 seen.setdefault(name, set()).update(ends)
@@ -80,12 +90,11 @@ def test_lockstep_sim4_all_is_the_offline_run_byte_for_byte(gatherer_installed, 
     plant, mux = topics.PLANT_NODE, topics.EFFORT_MUX_NODE
     assert f"pub:{plant}" in seen["/joint_states"]
     assert {f"pub:{mux}", f"sub:{plant}"} <= seen["/effort_controller/commands"]
-    for joint in scenario.joint_names:
-        controller = topics.controller_node_name(joint)
-        assert f"sub:{controller}" in seen["/joint_states"]
+    assert {f"sub:{name}" for name in source.values()} <= seen["/joint_states"]
+    for joint, name in source.items():
         assert not seen[f"/{joint}/joint_state"], seen  # no per-joint state at all
         # A joint's effort goes to the gatherer; the plant reads none.
-        assert f"sub:{mux}" in seen[f"/{joint}/effort"]
+        assert {f"pub:{name}", f"sub:{mux}"} <= seen[f"/{joint}/effort"]
         assert f"sub:{plant}" not in seen[f"/{joint}/effort"]
 
 
