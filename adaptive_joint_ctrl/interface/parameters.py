@@ -434,5 +434,6 @@ def joint_limits_arrays(n: int) -> tuple[ParameterSpec, ...]:
     when the node builds the joint's limits)."""
     return tuple(replace(spec, default=[spec.default] * n, type=None, min_value=None,
                          max_value=None, read_only=True,
-                         description=f"{spec.description}; one entry per joint")
+                         description=f"{spec.description}; one entry per joint, in "
+                         f"{spec.min_value:g} to {spec.max_value:g}")
                  for spec in specs_of(JointLimits, prefix="limits."))

@@ -1,7 +1,8 @@
 """The URDF arms' controllers refuse references beyond the URDF's position and velocity
 limits: the params files carry each joint's ``<limit>``, the arm scenarios' motions lie
 within them, and a trajectory beyond them (sent by hand or on the stream) is refused
-through an executor. The PUMA scenarios set no limits."""
+through an executor, by a joint controller and by the computed-torque node (each joint by
+its own limits). The PUMA scenarios set no limits."""
 
 from __future__ import annotations
 
@@ -16,8 +17,13 @@ from adaptive_joint_ctrl.core.reference import ReferenceSample
 from adaptive_joint_ctrl.core.scenario import list_scenarios, load_scenario
 from adaptive_joint_ctrl.interface import conversions, topics
 from adaptive_joint_ctrl.interface.conversions import JointTrajectory, JointTrajectoryPoint
-from adaptive_joint_ctrl.interface.params_files import PARAMS_DIR, controller_values
+from adaptive_joint_ctrl.interface.params_files import (
+    PARAMS_DIR,
+    computed_torque_values,
+    controller_values,
+)
 from adaptive_joint_ctrl.interface.topics import controller_node_name
+from adaptive_joint_ctrl.nodes.computed_torque_controller import ComputedTorqueControllerNode
 from adaptive_joint_ctrl.nodes.joint_controller import JointControllerNode
 from adaptive_joint_ctrl.runtime.endpoints import publisher
 from adaptive_joint_ctrl.testing import overrides, spin_until
@@ -121,3 +127,51 @@ def test_a_trajectory_beyond_the_urdfs_limits_is_refused(context, executor):
     assert spin_until(executor, lambda: counters["trajectories"] == 1, 10.0)
     assert controller.reference.trajectory.sample(200 * PERIOD_NS).position == -1.1
     assert counters["implausible"] == 4
+
+
+def test_the_computed_torque_nodes_values_carry_each_joints_urdf_limits():
+    scenario = load_scenario("panda_p3", {"controller": {"type": "computed_torque"}})
+    limits = urdf_limits(scenario.model_kind)
+    values = computed_torque_values(scenario)
+    for j, joint in enumerate(scenario.joint_names):
+        assert tuple(values[k][j] for k in LIMIT_KEYS) == limits[joint], joint
+    puma = computed_torque_values(load_scenario("sim1_p1", {"controller": {
+        "type": "computed_torque"}}))
+    assert not set(LIMIT_KEYS) & set(puma)
+
+
+def test_the_computed_torque_node_refuses_a_reference_beyond_its_joints_limits(context,
+                                                                               executor):
+    scenario = load_scenario("panda_p3", {"controller": {"type": "computed_torque"}})
+    controller = ComputedTorqueControllerNode(context=context, parameter_overrides=overrides(
+        computed_torque_values(scenario)))
+    sender = Node("sender", context=context)
+    wide = "panda_joint1"  # -2.8973 to 2.8973 rad
+    streams = {j: publisher(sender, topics.reference(j), depth=10) for j in (JOINT, wide)}
+    for node in (controller, sender):
+        executor.add_node(node)
+    assert spin_until(executor, lambda: all(
+        s.get_subscription_count() > 0 for s in streams.values()), 20.0)
+    counters = controller.diagnostics.counters
+
+    def send(joint, point, key, count):
+        streams[joint].publish(conversions.reference_msg(joint, 0, [0, PERIOD_NS],
+                                                         [point] * 2))
+        assert spin_until(executor, lambda: counters[key] == count, 10.0), (joint, point)
+
+    at_zero = ReferenceSample(0.0, 0.0, 0.0)  # past panda_joint4's upper limit -0.0698 rad
+    send(JOINT, at_zero, "implausible", 1)
+    send(JOINT, ReferenceSample(-1.0, -2.5, 0.0), "implausible", 2)  # 2.5 > 2.175 rad/s
+    send(wide, at_zero, "references", 1)  # within panda_joint1's limits: taken
+    send(JOINT, ReferenceSample(-1.0, -1.0, 0.0), "references", 2)
+    assert counters["implausible"] == 2
+
+
+@pytest.mark.parametrize("values, why", [
+    ({"limits.upper": [1.0]}, "limits.upper needs 2 values"),
+    ({"limits.lower": [0.0, 1.0], "limits.upper": [0.0, 0.5]}, "limits of joint 'elbow'"),
+    ({"limits.velocity": [0.0, 2e3]}, "velocity must be <= 1000"),
+])
+def test_the_computed_torque_node_refuses_bad_limits_in_one_line(values, why, context):
+    with pytest.raises(ValueError, match=why):
+        ComputedTorqueControllerNode(context=context, parameter_overrides=overrides(values))
