@@ -128,6 +128,18 @@ def _joint_controller(node: str, joint: str, joints: Sequence[str],
     return NodeGrants(node, _names(publish), _names(subscribe), reply=(RESET_SERVICE,))
 
 
+def _computed_torque(node: str, joints: Sequence[str], ros2_control: bool) -> NodeGrants:
+    """The computed-torque node serves every joint: their efforts and controller states
+    out, their references and states in (on the ros2_control interface ``joint_states``);
+    no trajectory by hand."""
+    publish = (*map(topics.effort, joints), *map(topics.computed_torque_state, joints),
+               topics.DIAGNOSTICS)
+    states = (topics.JOINT_STATES,) if ros2_control else tuple(map(topics.joint_state, joints))
+    subscribe = (topics.CLOCK, *map(topics.reference, joints), topics.PLANT_PRESENCE,
+                 topics.REFERENCE_PRESENCE, *states)
+    return NodeGrants(node, _names(publish), _names(subscribe), reply=(RESET_SERVICE,))
+
+
 def _controller_joint(launch: NodeLaunch, joints: Sequence[str]) -> str:
     for joint in joints:
         if topics.controller_node_name(joint) == launch.name:
@@ -155,6 +167,8 @@ def node_grants(launch: NodeLaunch, joints: Sequence[str], ros2_control: bool = 
     elif launch.executable == "joint_controller":
         own = _joint_controller(launch.name, _controller_joint(launch, joints), joints,
                                 ros2_control)
+    elif launch.executable == topics.COMPUTED_TORQUE_NODE:
+        own = _computed_torque(launch.name, joints, ros2_control)
     else:
         raise ValueError(f"no SROS2 grants for executable {launch.executable!r}")
     base = _rclpy_node(launch.name, launch.managed)

@@ -1,7 +1,8 @@
 """The SROS2 policy grants what a running arm does (docs/security.md): every topic,
 subscription, service and client the nodes of ``sim1_p1`` have on the graph after a run
 is in their node's profile, and a profile grants nothing the node did not use but the
-other joints' states a controller may couple to; the same for the six-joint arm."""
+other joints' states a controller may couple to; the same for the six-joint arm and for
+the computed-torque node on either interface."""
 
 from __future__ import annotations
 
@@ -41,14 +42,19 @@ def coupling_allowance(grants, namespace: str, joints) -> set[str]:
             for j in joints if j != own[0]}
 
 
-@pytest.mark.parametrize(("scenario_name", "namespace", "interface"),
-                         [("sim1_p1", "", "per_joint"), ("sim1_p1", "/arm1", "per_joint"),
-                          ("puma6_p1", "/arm2", "per_joint"),
-                          ("sim1_p1", "/arm3", "ros2_control")])
+CT = {"controller": {"type": "computed_torque"}}
+
+
+@pytest.mark.parametrize(("scenario_name", "namespace", "interface", "changes"),
+                         [("sim1_p1", "", "per_joint", {}), ("sim1_p1", "/arm1", "per_joint", {}),
+                          ("puma6_p1", "/arm2", "per_joint", {}),
+                          ("sim1_p1", "/arm3", "ros2_control", {}),
+                          ("sim1_p1", "/arm4", "per_joint", CT),
+                          ("sim1_p1", "/arm5", "ros2_control", CT)])
 def test_policy_grants_exactly_what_a_running_arm_uses(context, executor, scenario_name,
-                                                       namespace, interface):
+                                                       namespace, interface, changes):
     scenario = load_scenario(scenario_name, {"timing.duration_s": 0.2,
-                                             "interface": interface})
+                                             "interface": interface, **changes})
     nodes = scenario_nodes(scenario, context, namespace=namespace)
     for node in nodes.values():
         executor.add_node(node)
