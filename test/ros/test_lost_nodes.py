@@ -156,7 +156,9 @@ def test_a_killed_reference_generator_is_named_and_the_run_comes_to_rest(
     lapse), and the run ends naming the generator; every process left exits non-zero."""
     diagnostics = Diagnostics(context)
     executor.add_node(diagnostics)
-    with Arm(tmp_path, "duration:=3.0", "controller_loss_timeout:=15.0") as arm:
+    # Long enough that the reference's horizon (1 s) cannot reach the run's end from the
+    # step of the kill: the run must outlast the lapse for the plant to say it.
+    with Arm(tmp_path, "duration:=6.0", "controller_loss_timeout:=15.0") as arm:
         assert spin_until(executor, stepping(diagnostics, 300), 60.0), arm.log("plant")
         generator = arm.processes["generator"]
         generator.kill()
@@ -167,11 +169,11 @@ def test_a_killed_reference_generator_is_named_and_the_run_comes_to_rest(
         print(f"the plant's status named the generator {time.monotonic() - killed:.2f} s "
               "after the kill")
         assert spin_until(executor, lambda: diagnostics.value(
-            "plant_sim", "state") in topics.PLANT_END_STATES, 120.0), arm.log("plant")
+            "plant_sim", "state") in topics.PLANT_END_STATES, 200.0), arm.log("plant")
         level, message, values = diagnostics.status["/plant_sim"]
         # Not stalled, not diverged: at rest to the run's end, the generator named.
         assert values["state"] == topics.PLANT_FINISHED, message
-        assert int(values["final_step"]) == 3000, values
+        assert int(values["final_step"]) == 6000, values
         assert level == ERROR and "the reference generator /reference_generator is " \
             "gone" in message and "shoulder_controller" not in message, message
         for joint in ("shoulder", "elbow"):
@@ -191,7 +193,7 @@ def test_a_killed_reference_generator_is_named_and_the_run_comes_to_rest(
                          if "exit status 3 (NODE_FAILED)" in line]
             assert exit_line and "/reference_generator" in exit_line[0], arm.log(name)
         closing = [line for line in arm.log("plant").splitlines()
-                   if "finished 3000 steps" in line]
+                   if "finished 6000 steps" in line]
         assert "/reference_generator is gone" in closing[0], arm.log("plant")
 
 
