@@ -5,7 +5,8 @@ A controller of the comparison is a ``ControllerSpec``, read from the arm's file
 ``controllers_<model>.yaml`` for another): a law type and its gains for that arm, or the
 scenario's own thesis gains (``from_scenario``). ``adaptive-joint-compare`` runs them all;
 ``adaptive-joint-sim`` and ``adaptive-joint-run`` take one by name (``--controller``) in place
-of a scenario's own (``with_controller``).
+of a scenario's own (``with_controller``). An arm given by a URDF path has no file: its
+controllers' gains come by the same rules at load time (``rule_controller_spec``).
 """
 
 from __future__ import annotations
@@ -19,8 +20,9 @@ from typing import Any
 
 import yaml
 
+from adaptive_joint_ctrl.core import gain_scaling
 from adaptive_joint_ctrl.core.scenario import PACKAGE_NAME, Scenario
-from plant_sim.models import DEFAULT_MODEL
+from plant_sim.models import DEFAULT_MODEL, is_urdf_path
 
 
 @dataclass(frozen=True)
@@ -103,6 +105,27 @@ def controller_section(spec: ControllerSpec, scenario: Scenario,
     return {"type": spec.type, "joints": joints}
 
 
+def rule_controller_spec(scenario: Scenario, name: str) -> ControllerSpec:
+    """The comparison's controller ``name`` on an arm without a controllers file (a URDF
+    path): its gains by the rules of ``core/gain_scaling.py`` from the arm's inertia at the
+    scenario's start pose and payload, as the generators compute the known arms' files;
+    the thesis law's by the same rule, and the observer laws' over this scenario's poses
+    and payloads.
+
+    Raises
+    ------
+    ValueError
+        ``name`` is no law of the comparison, in one line naming the known ones.
+    """
+    if name not in gain_scaling.COMPARISON_LAWS:
+        raise ValueError(f"--controller {name!r}: not a controller of the comparison (for "
+                         f"{scenario.model_kind}, by the inertia rule of gain_scaling); "
+                         f"known: {', '.join(gain_scaling.COMPARISON_LAWS)}")
+    entry = gain_scaling.comparison_controller(name, scenario, own_thesis=False,
+                                               observer_scenarios=[scenario])
+    return ControllerSpec(entry["name"], entry["type"], joints=entry["joints"])
+
+
 def with_controller(scenario: Scenario, name: str) -> tuple[Scenario, bool]:
     """``scenario`` with the comparison's controller ``name`` for its arm in place of its
     own, and whether that changed its law (type or gains).
@@ -113,12 +136,17 @@ def with_controller(scenario: Scenario, name: str) -> tuple[Scenario, bool]:
         ``name`` is not a controller of the arm's comparison, or cannot run ``scenario``
         (``from_scenario`` on a scenario without thesis gains), in one line.
     """
-    specs = {spec.name: spec for spec in load_controller_specs(model=scenario.model_kind)}
-    if name not in specs:
-        raise ValueError(f"--controller {name!r}: not a controller of the comparison of "
-                         f"{scenario.model_kind} ({controllers_path(scenario.model_kind).name}"
-                         f"); known: {', '.join(specs)}")
-    section = controller_section(specs[name], scenario)
+    if is_urdf_path(scenario.model_kind):
+        spec = rule_controller_spec(scenario, name)
+    else:
+        specs = {spec.name: spec for spec in load_controller_specs(model=scenario.model_kind)}
+        if name not in specs:
+            raise ValueError(f"--controller {name!r}: not a controller of the comparison of "
+                             f"{scenario.model_kind} "
+                             f"({controllers_path(scenario.model_kind).name}); known: "
+                             f"{', '.join(specs)}")
+        spec = specs[name]
+    section = controller_section(spec, scenario)
     own = scenario.raw.get("controller") or {}
     own_joints = own.get("joints") or {}
     unchanged = (section["type"] == scenario.controller_type and section["joints"] == {

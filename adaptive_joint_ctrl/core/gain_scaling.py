@@ -344,10 +344,13 @@ def tdc_inertias(bandwidths: Sequence[float], masses: Sequence[np.ndarray],
     return tuple(round_significant(TDC_INERTIA_FRACTION * scale * b) for b in alone)
 
 
-def observer_law_gains(model_kind: str) -> dict[str, dict[str, dict[str, float]]]:
+def observer_law_gains(model_kind: str, scenarios: Sequence[Scenario] | None = None
+                       ) -> dict[str, dict[str, dict[str, float]]]:
     """``{"adrc": {joint: params}, "tdc": {joint: params}}`` for the arm ``model_kind``,
-    from every shipped scenario of that arm."""
-    scenarios = arm_scenarios(model_kind)
+    from every shipped scenario of that arm, or from ``scenarios`` (a URDF path's arm
+    has no shipped scenario: its own scenario serves)."""
+    if scenarios is None:
+        scenarios = arm_scenarios(model_kind)
     if not scenarios:
         raise ValueError(f"no scenario of the arm {model_kind!r}")
     names = scenarios[0].joint_names
@@ -362,3 +365,55 @@ def observer_law_gains(model_kind: str) -> dict[str, dict[str, dict[str, float]]
         "tdc": {n: {"inertia": m, "bandwidth": w, **common}
                 for n, m, w in zip(names, tdc, bandwidths)},
     }
+
+
+# --- the comparison's controllers, by the rules above ------------------------------------
+
+COMPARISON_LAWS = ("thesis", "improved", "pid", "seraji1989", "computed_torque",
+                   "computed_torque_nominal", "adrc", "tdc")
+
+
+def comparison_controller(name: str, scenario: Scenario, own_thesis: bool = True,
+                          observer_scenarios: Sequence[Scenario] | None = None
+                          ) -> dict[str, Any]:
+    """The comparison's controller ``name`` (``COMPARISON_LAWS``) on ``scenario``'s arm at
+    its start pose and payload, as a controllers file's entry: ``name``, ``type`` and
+    per-joint ``joints``.
+
+    ``own_thesis`` makes the thesis law the scenario's own gains (``from_scenario``, as the
+    generated files have it), else the rule's (``thesis_law_gains``). The observer laws
+    take ``observer_scenarios`` (default: every shipped scenario of the arm).
+    """
+    names = scenario.joint_names
+    if name == "thesis":
+        if own_thesis:
+            return {"name": name, "type": "thesis_adaptive", "from_scenario": True}
+        return {"name": name, "type": "thesis_adaptive", "joints": thesis_law_gains(scenario)}
+    rules: dict[str, tuple[str, Callable[[], dict[str, Any]]]] = {
+        "improved": ("improved_adaptive", lambda: improved_law_gains(scenario)),
+        "pid": ("pid", lambda: pid_law_gains(scenario)),
+        "seraji1989": ("seraji1989", lambda: seraji_law_gains(scenario)),
+        "computed_torque": ("computed_torque", lambda: computed_torque_gains(names)),
+        "computed_torque_nominal": ("computed_torque_nominal",
+                                    lambda: computed_torque_gains(names)),
+    }
+    if name in rules:
+        law_type, gains = rules[name]
+        return {"name": name, "type": law_type, "joints": gains()}
+    if name in ("adrc", "tdc"):
+        observers = observer_law_gains(scenario.model_kind, observer_scenarios)
+        return {"name": name, "type": name, "joints": observers[name]}
+    raise ValueError(f"no law {name!r} of the comparison; known: {', '.join(COMPARISON_LAWS)}")
+
+
+def comparison_controllers(scenario: Scenario) -> list[dict[str, Any]]:
+    """Every controller of the comparison on ``scenario``'s arm, as the generated
+    ``controllers_<arm>.yaml`` lists them (the thesis law ``from_scenario``)."""
+    observers = observer_law_gains(scenario.model_kind)
+    out = []
+    for name in COMPARISON_LAWS:
+        if name in observers:
+            out.append({"name": name, "type": name, "joints": observers[name]})
+        else:
+            out.append(comparison_controller(name, scenario))
+    return out

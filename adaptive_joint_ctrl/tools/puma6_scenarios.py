@@ -114,22 +114,7 @@ def controllers_raw(scenario: Scenario | None = None) -> dict[str, Any]:
     or by the same rules on ``scenario``'s arm at its start pose and payload."""
     if scenario is None:
         scenario = _base_scenario("puma6_p1")  # every case starts at the same pose, payload
-    names = scenario.joint_names
-    observers = gain_scaling.observer_law_gains(scenario.model_kind)
-    return {"controllers": [
-        {"name": "thesis", "type": "thesis_adaptive", "from_scenario": True},
-        {"name": "improved", "type": "improved_adaptive",
-         "joints": gain_scaling.improved_law_gains(scenario)},
-        {"name": "pid", "type": "pid", "joints": gain_scaling.pid_law_gains(scenario)},
-        {"name": "seraji1989", "type": "seraji1989",
-         "joints": gain_scaling.seraji_law_gains(scenario)},
-        {"name": "computed_torque", "type": "computed_torque",
-         "joints": gain_scaling.computed_torque_gains(names)},
-        {"name": "computed_torque_nominal", "type": "computed_torque_nominal",
-         "joints": gain_scaling.computed_torque_gains(names)},
-        {"name": "adrc", "type": "adrc", "joints": observers["adrc"]},
-        {"name": "tdc", "type": "tdc", "joints": observers["tdc"]},
-    ]}
+    return {"controllers": gain_scaling.comparison_controllers(scenario)}
 
 
 def _header(text: str) -> str:
