@@ -10,6 +10,13 @@ Usage::
 
     .venv/bin/python -m adaptive_joint_ctrl.tools.arm_scenarios --write   # rewrite
     .venv/bin/python -m adaptive_joint_ctrl.tools.arm_scenarios --check   # 1 if stale
+    .venv/bin/python -m adaptive_joint_ctrl.tools.arm_scenarios --urdf my_arm.urdf \
+        --out my_arm.yaml --payload-kg 1          # a scenario for one's own arm
+
+The last writes one scenario for the arm of any URDF (``plant.model`` its absolute path):
+the motion by ``choose_motion``, within the URDF's position, velocity and effort limits,
+the thesis law's gains by the inertia rule. ``--controller NAME`` of ``adaptive-joint-sim``
+and ``adaptive-joint-run`` gives every other law's gains by the same rules at load time.
 
 The comparison's controllers are the six-joint PUMA's rules, the improved variant's
 included (``gain_scaling.improved_law_gains``).
@@ -31,7 +38,7 @@ import argparse
 import math
 import sys
 import textwrap
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -44,7 +51,7 @@ from adaptive_joint_ctrl.core.improved import DEFAULT_GAIN_CEILING, DEFAULT_RATE
 from adaptive_joint_ctrl.core.reference import CycloidReference
 from adaptive_joint_ctrl.core.scenario import Scenario, scenario_from_dict
 from adaptive_joint_ctrl.tools import puma6_scenarios
-from plant_sim.model import PlantConditions
+from plant_sim.model import ArmModel, PlantConditions
 from plant_sim.models import build_arm_model
 
 REPO = Path(__file__).resolve().parents[2]
@@ -77,6 +84,10 @@ class ArmCases:
         The payload held, kg (dropped in ``<arm>_drop``).
     random_amplitude : float
         The random torque's bound in ``<arm>_drop``, N m on every joint.
+    armature : float, optional
+        ``plant.armature`` (kg m^2) of the joints the URDF gives none; a path only.
+    locked_joints : mapping of str to float, optional
+        ``plant.locked_joints``; a path only.
     """
 
     model: str
@@ -85,6 +96,13 @@ class ArmCases:
     goal_rad: tuple[float, ...]
     payload_kg: float
     random_amplitude: float
+    armature: float | None = None
+    locked_joints: Mapping[str, float] | None = None
+
+    def arm(self) -> ArmModel:
+        """The arm, with its URDF's friction."""
+        return build_arm_model(self.model, friction=True, armature=self.armature,
+                               locked_joints=self.locked_joints)
 
 
 ARMS: dict[str, ArmCases] = {
@@ -118,7 +136,7 @@ def _split(name: str) -> tuple[str, ArmCases, str]:
 def torque_shares(spec: ArmCases, motion_time_s: float = MOTION_TIME_S) -> tuple[float, ...]:
     """The largest ``|tau_ID| / effort limit`` of each joint along the motion of
     ``motion_time_s``, payload held."""
-    model = build_arm_model(spec.model, friction=True)
+    model = spec.arm()
     refs = [CycloidReference(a, b, motion_time_s) for a, b in zip(spec.start_rad,
                                                                     spec.goal_rad)]
     conditions = PlantConditions(spec.payload_kg)
@@ -129,13 +147,19 @@ def torque_shares(spec: ArmCases, motion_time_s: float = MOTION_TIME_S) -> tuple
                                      [s.velocity for s in samples],
                                      [s.acceleration for s in samples], conditions)
         worst = np.maximum(worst, np.abs(tau))
-    return tuple(float(s) for s in worst / np.array(model.effort_limits))
+    return tuple(float(w / limit) if _is_limit(limit) else 0.0
+                 for w, limit in zip(worst, model.effort_limits))
+
+
+def _is_limit(value: float) -> bool:
+    """Whether a URDF limit is one (a file without it leaves 0 or an infinite value)."""
+    return math.isfinite(value) and value > 0.0
 
 
 def check_motion(spec: ArmCases) -> tuple[float, ...]:
     """``torque_shares`` of the generated motion; ``ValueError`` where a pose leaves the
     position limits or a torque the effort limits."""
-    model = build_arm_model(spec.model, friction=True)
+    model = spec.arm()
     names = model.joint_names
     for name, (low, high), a, b in zip(names, model.qlim, spec.start_rad, spec.goal_rad):
         if not (low <= a <= high and low <= b <= high):
@@ -170,15 +194,25 @@ def _description(spec: ArmCases, case: str) -> str:
 def _base(name: str) -> dict[str, Any]:
     """The scenario ``name`` without its controller's gains."""
     _, spec, case = _split(name)
-    model = build_arm_model(spec.model, friction=True)
+    return _base_raw(name, spec, case)
+
+
+def _base_raw(name: str, spec: ArmCases, case: str) -> dict[str, Any]:
+    model = spec.arm()
     names = model.joint_names
+    plant: dict[str, Any] = {"model": spec.model}
+    if spec.locked_joints:
+        plant["locked_joints"] = dict(spec.locked_joints)
+    if spec.armature is not None:
+        plant["armature"] = spec.armature
+    plant.update({"payload_kg": spec.payload_kg, "payload_offset_m": [0.0, 0.0, 0.0],
+                  "friction": True, "gravity_scale": 1.0,
+                  "effort_limits": {n: v for n, v in zip(names, model.effort_limits)
+                                    if _is_limit(v)}})
     return {
         "name": name,
         "description": _description(spec, case),
-        "plant": {"model": spec.model, "payload_kg": spec.payload_kg,
-                  "payload_offset_m": [0.0, 0.0, 0.0], "friction": True,
-                  "gravity_scale": 1.0,
-                  "effort_limits": dict(zip(names, model.effort_limits))},
+        "plant": plant,
         "reference": {"type": "cycloid", "period_s": MOTION_TIME_S,
                       "joints": {j: {"start_rad": a, "goal_rad": b}
                                  for j, a, b in zip(names, spec.start_rad, spec.goal_rad)}},
@@ -242,6 +276,118 @@ def generated_files() -> dict[Path, str]:
     return files
 
 
+# --- an arm of one's own: a scenario for a URDF path ------------------------------------
+
+# Share of a joint's room to its position limit, and of its velocity limit, that the
+# chosen motion may use.
+LIMIT_SHARE = 0.9
+# How often choose_motion halves the motion before it gives up on the effort limits.
+HALVINGS = 4
+
+
+def start_pose(qlim: Sequence[tuple[float, float]]) -> tuple[float, ...]:
+    """Each joint at 0 rad (the URDF's zero pose), or at the middle of its range where 0
+    lies outside it."""
+    return tuple(0.0 if low <= 0.0 <= high else 0.5 * (low + high) for low, high in qlim)
+
+
+def quarter_turns(model: ArmModel, start: Sequence[float],
+                  motion_time_s: float = MOTION_TIME_S) -> tuple[float, ...]:
+    """Each joint's signed move from ``start``: a quarter turn toward its farther position
+    limit, shortened to ``LIMIT_SHARE`` of the room to that limit and so that the cycloid's
+    peak velocity ``2 a / p`` is at most ``LIMIT_SHARE`` of the URDF's velocity limit."""
+    moves = []
+    for (low, high), q0, v_max in zip(model.qlim, start, model.velocity_limits):
+        up, down = high - q0, q0 - low
+        amplitude = min(QUARTER, LIMIT_SHARE * max(up, down))
+        if _is_limit(v_max):
+            amplitude = min(amplitude, LIMIT_SHARE * v_max * motion_time_s / 2.0)
+        moves.append(amplitude if up >= down else -amplitude)
+    return tuple(moves)
+
+
+def choose_motion(urdf: str, payload_kg: float = 0.0, armature: float | None = None,
+                  locked_joints: Mapping[str, float] | None = None) -> ArmCases:
+    """The motion of a scenario for the arm of the file ``urdf``: from ``start_pose`` by
+    ``quarter_turns``, halved (at most ``HALVINGS`` times) until the inverse-dynamics torque
+    along it, ``payload_kg`` held, stays within the URDF's effort limits.
+
+    Raises
+    ------
+    ValueError
+        In one line, naming the joints whose effort limit even the shortest motion leaves
+        (gravity at the start pose, or the payload, is more than they give).
+    """
+    cases = ArmCases(urdf, f"the arm of {urdf}", (), (), payload_kg, 0.0, armature,
+                     locked_joints)
+    model = cases.arm()
+    start = start_pose(model.qlim)
+    moves = np.array(quarter_turns(model, start))
+    for _ in range(HALVINGS + 1):
+        goal = tuple(float(q + d) for q, d in zip(start, moves))
+        cases = ArmCases(urdf, cases.title, start, goal, payload_kg, 0.0, armature,
+                         locked_joints)
+        share = torque_shares(cases)
+        if max(share) <= 1.0:
+            return cases
+        moves = moves / 2.0
+    over = [f"{n} {s:.2f}" for n, s in zip(model.joint_names, share) if s > 1.0]
+    raise ValueError(f"{urdf}: even a motion of 1/{2 ** HALVINGS} of a quarter turn needs "
+                     f"more than the URDF's effort limit (peak torque over limit: "
+                     f"{', '.join(over)}); lighten plant.payload_kg or check the limits")
+
+
+def urdf_scenario_text(urdf: Path, name: str, payload_kg: float = 0.0,
+                       armature: float | None = None,
+                       locked_joints: Mapping[str, float] | None = None) -> str:
+    """A scenario file ``name`` for the arm of ``urdf`` (its absolute path in
+    ``plant.model``): the motion of ``choose_motion``, the thesis law's gains by the
+    inertia rule, the URDF's effort limits."""
+    cases = choose_motion(str(urdf.resolve()), payload_kg, armature, locked_joints)
+    raw = _base_raw(name, cases, "p3")
+    scenario = scenario_from_dict(raw)
+    raw["controller"]["joints"] = gain_scaling.thesis_law_gains(scenario)
+    share = check_motion(cases)
+    header = (f"Written by python -m adaptive_joint_ctrl.tools.arm_scenarios --urdf "
+              f"{urdf}. The motion: from the URDF's zero pose (a joint whose range excludes "
+              "0 at its middle) a quarter turn toward the farther position limit, at most "
+              f"{LIMIT_SHARE:g} of the room and of the velocity limit, halved until the "
+              "inverse-dynamics torque stays within the effort limits; peak torque over "
+              "limit: " + ", ".join(f"{j} {s:.2f}" for j, s in zip(scenario.joint_names,
+                                                                    share)) +
+              ". Gains: the thesis shoulder's times s_j = M_jj(q0) / 13.4 kg m^2 "
+              "(core/gain_scaling.py).")
+    return _header(header) + yaml.safe_dump(raw, sort_keys=False, width=99,
+                                            default_flow_style=None)
+
+
+def _locks(items: Sequence[str]) -> dict[str, float]:
+    out = {}
+    for item in items:
+        joint, sep, value = item.partition("=")
+        try:
+            out[joint] = float(value)
+        except ValueError:
+            sep = ""
+        if not sep or not joint:
+            raise ValueError(f"--lock {item!r}: expected JOINT=POSITION (rad or m)")
+    return out
+
+
+def write_urdf_scenario(args: argparse.Namespace) -> int:
+    out = args.out or Path(f"{args.urdf.stem}.yaml")
+    name = args.name or out.stem
+    try:
+        text = urdf_scenario_text(args.urdf, name, args.payload_kg, args.armature,
+                                  _locks(args.lock) or None)
+    except ValueError as error:
+        print(f"arm_scenarios: {error}", file=sys.stderr)
+        return 2
+    out.write_text(text, encoding="utf-8")
+    print(f"{out}: scenario {name} for {args.urdf}")
+    return 0
+
+
 def stale_files() -> list[Path]:
     return [path for path, text in generated_files().items()
             if not path.is_file() or path.read_text(encoding="utf-8") != text]
@@ -252,7 +398,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     group = parser.add_mutually_exclusive_group(required=True)
     group.add_argument("--write", action="store_true", help="rewrite every generated file")
     group.add_argument("--check", action="store_true", help="exit 1 if any is out of date")
+    group.add_argument("--urdf", type=Path, help="write a scenario for the arm of this URDF")
+    parser.add_argument("--out", type=Path, help="--urdf: the scenario file to write "
+                        "(default: the URDF's name, .yaml, here)")
+    parser.add_argument("--name", help="--urdf: the scenario's name (default: --out's stem)")
+    parser.add_argument("--payload-kg", type=float, default=0.0,
+                        help="--urdf: the payload held at the last joint, kg (default 0)")
+    parser.add_argument("--armature", type=float, default=None,
+                        help="--urdf: armature of the joints the URDF gives none, kg m^2 "
+                        "(default 0)")
+    parser.add_argument("--lock", action="append", default=[], metavar="JOINT=POSITION",
+                        help="--urdf: lock a joint that is not part of the arm (repeatable)")
     args = parser.parse_args(argv)
+    if args.urdf is not None:
+        return write_urdf_scenario(args)
     if args.write:
         for path, text in generated_files().items():
             path.write_text(text, encoding="utf-8")
