@@ -51,6 +51,7 @@ poses and payloads of every scenario of the arm (``arm_scenarios``):
 
 from __future__ import annotations
 
+import functools
 import itertools
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
@@ -369,13 +370,32 @@ def observer_law_gains(model_kind: str, scenarios: Sequence[Scenario] | None = N
 
 # --- the comparison's controllers, by the rules above ------------------------------------
 
-COMPARISON_LAWS = ("thesis", "improved", "pid", "seraji1989", "computed_torque",
-                   "computed_torque_nominal", "adrc", "tdc")
+Observers = Callable[[], dict[str, dict[str, dict[str, float]]]]
+# name: (law type, its per-joint gains on a scenario's arm, given the observer laws' rule),
+# in the order of the generated controllers files.
+COMPARISON_RULES: dict[str, tuple[str, Callable[[Scenario, Observers], dict[str, Any]]]] = {
+    "thesis": ("thesis_adaptive", lambda s, observers: thesis_law_gains(s)),
+    "improved": ("improved_adaptive", lambda s, observers: improved_law_gains(s)),
+    "pid": ("pid", lambda s, observers: pid_law_gains(s)),
+    "seraji1989": ("seraji1989", lambda s, observers: seraji_law_gains(s)),
+    "computed_torque": ("computed_torque",
+                        lambda s, observers: computed_torque_gains(s.joint_names)),
+    "computed_torque_nominal": ("computed_torque_nominal",
+                                lambda s, observers: computed_torque_gains(s.joint_names)),
+    "adrc": ("adrc", lambda s, observers: observers()["adrc"]),
+    "tdc": ("tdc", lambda s, observers: observers()["tdc"]),
+}
+COMPARISON_LAWS = tuple(COMPARISON_RULES)
+
+
+def _observers(scenario: Scenario, scenarios: Sequence[Scenario] | None) -> Observers:
+    """``observer_law_gains`` of ``scenario``'s arm, computed once, when first asked."""
+    return functools.cache(lambda: observer_law_gains(scenario.model_kind, scenarios))
 
 
 def comparison_controller(name: str, scenario: Scenario, own_thesis: bool = True,
-                          observer_scenarios: Sequence[Scenario] | None = None
-                          ) -> dict[str, Any]:
+                          observer_scenarios: Sequence[Scenario] | None = None,
+                          observers: Observers | None = None) -> dict[str, Any]:
     """The comparison's controller ``name`` (``COMPARISON_LAWS``) on ``scenario``'s arm at
     its start pose and payload, as a controllers file's entry: ``name``, ``type`` and
     per-joint ``joints``.
@@ -384,36 +404,19 @@ def comparison_controller(name: str, scenario: Scenario, own_thesis: bool = True
     generated files have it), else the rule's (``thesis_law_gains``). The observer laws
     take ``observer_scenarios`` (default: every shipped scenario of the arm).
     """
-    names = scenario.joint_names
-    if name == "thesis":
-        if own_thesis:
-            return {"name": name, "type": "thesis_adaptive", "from_scenario": True}
-        return {"name": name, "type": "thesis_adaptive", "joints": thesis_law_gains(scenario)}
-    rules: dict[str, tuple[str, Callable[[], dict[str, Any]]]] = {
-        "improved": ("improved_adaptive", lambda: improved_law_gains(scenario)),
-        "pid": ("pid", lambda: pid_law_gains(scenario)),
-        "seraji1989": ("seraji1989", lambda: seraji_law_gains(scenario)),
-        "computed_torque": ("computed_torque", lambda: computed_torque_gains(names)),
-        "computed_torque_nominal": ("computed_torque_nominal",
-                                    lambda: computed_torque_gains(names)),
-    }
-    if name in rules:
-        law_type, gains = rules[name]
-        return {"name": name, "type": law_type, "joints": gains()}
-    if name in ("adrc", "tdc"):
-        observers = observer_law_gains(scenario.model_kind, observer_scenarios)
-        return {"name": name, "type": name, "joints": observers[name]}
-    raise ValueError(f"no law {name!r} of the comparison; known: {', '.join(COMPARISON_LAWS)}")
+    if name not in COMPARISON_RULES:
+        raise ValueError(f"no law {name!r} of the comparison; known: "
+                         f"{', '.join(COMPARISON_LAWS)}")
+    law_type, rule = COMPARISON_RULES[name]
+    if name == "thesis" and own_thesis:
+        return {"name": name, "type": law_type, "from_scenario": True}
+    observers = observers or _observers(scenario, observer_scenarios)
+    return {"name": name, "type": law_type, "joints": rule(scenario, observers)}
 
 
 def comparison_controllers(scenario: Scenario) -> list[dict[str, Any]]:
     """Every controller of the comparison on ``scenario``'s arm, as the generated
     ``controllers_<arm>.yaml`` lists them (the thesis law ``from_scenario``)."""
-    observers = observer_law_gains(scenario.model_kind)
-    out = []
-    for name in COMPARISON_LAWS:
-        if name in observers:
-            out.append({"name": name, "type": name, "joints": observers[name]})
-        else:
-            out.append(comparison_controller(name, scenario))
-    return out
+    observers = _observers(scenario, None)
+    return [comparison_controller(name, scenario, observers=observers)
+            for name in COMPARISON_LAWS]
