@@ -106,7 +106,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--controller", metavar="NAME",
                         help="run the comparison's controller NAME (thesis, improved, pid, "
                         "seraji1989, ...: config/comparison) in place of the scenario's, at "
-                        "the gains the comparison uses for the arm")
+                        "the gains the comparison uses for the arm (an arm given by a "
+                        "URDF path: computed from its inertia at load time, by the same "
+                        "rule)")
     parser.add_argument("--no-bag", action="store_true", help="do not record a bag")
     parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
     parser.add_argument("--timeout", type=seconds, default=300.0,

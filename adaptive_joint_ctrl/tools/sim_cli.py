@@ -16,7 +16,8 @@ One scenario writes ``timeseries.csv``, ``metrics.json`` and ``figure.png`` into
 and a Markdown table of all metrics into ``DIR/metrics.md``. ``--set`` takes dotted paths
 into the scenario file, with YAML values (``--set plant.effort_limits.shoulder=186.4``).
 ``--controller NAME`` replaces the scenario's controller with the comparison's NAME for its
-arm (``core/controller_specs.py``).
+arm (``core/controller_specs.py``; for an arm given by a URDF path, its gains by the rule
+of ``core/gain_scaling.py`` at load time).
 Progress goes to stderr when it is a terminal, unless ``--quiet``. Exit status
 (``adaptive_joint_ctrl.output.exit_status``, the README's table): 0 when every run did
 what its scenario says (a divergence the scenario expects included), 5 when one diverged
@@ -216,7 +217,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--controller", metavar="NAME",
                         help="run the comparison's controller NAME (thesis, improved, pid, "
                         "seraji1989, ...: config/comparison) in place of the scenario's, at "
-                        "the gains the comparison uses for the arm")
+                        "the gains the comparison uses for the arm (an arm given by a "
+                        "URDF path: computed from its inertia at load time, by the same "
+                        "rule)")
     parser.add_argument("--all", action="store_true", help="run every scenario")
     parser.add_argument("--scenario-dir", type=Path, default=None, metavar="DIR",
                         help="with --all or --list: the scenarios of DIR/*.yaml instead of "
