@@ -142,10 +142,17 @@ def readme_section() -> str:
     return text[start:end]
 
 
-def readme_block(language: str) -> str:
-    found = re.search(rf"```{language}\n(.*?)```", readme_section(), re.S)
-    assert found, f"no {language} block in the README's own-arm section"
+def readme_block(language: str, section: str | None = None) -> str:
+    found = re.search(rf"```{language}\n(.*?)```", section or readme_section(), re.S)
+    assert found, f"no {language} block in the own-arm section"
     return found.group(1)
+
+
+def arms_doc_section() -> str:
+    """docs/arms.md's own-arm section, where the hand-written scenario is."""
+    text = (REPO / "docs" / "arms.md").read_text(encoding="utf-8")
+    start = text.index("### Bring your own arm")
+    return text[start:text.index("\n## ", start)]
 
 
 def readme_commands() -> list[list[str]]:
@@ -191,14 +198,14 @@ def test_the_readme_own_arm_commands_finish_offline(tmp_path):
         assert done.stdout.strip().endswith("; ok"), done.stdout
 
 
-def test_the_readme_minimal_scenario_runs_with_controller_thesis(tmp_path):
-    """The section's hand-written scenario, its model path and joint names made those of
+def test_the_minimal_scenario_of_docs_arms_runs_with_controller_thesis(tmp_path):
+    """docs/arms.md's hand-written scenario, its model path and joint names made those of
     a copy of the two-joint arm, runs to the end with ``--controller thesis``."""
     urdf = two_dof_urdf(tmp_path)
     text = urdf.read_text(encoding="utf-8")
     urdf.write_text(text.replace('name="J1"', 'name="joint_a"')
                     .replace('name="J2"', 'name="joint_b"'), encoding="utf-8")
-    raw = yaml.safe_load(readme_block("yaml"))
+    raw = yaml.safe_load(readme_block("yaml", arms_doc_section()))
     raw["plant"]["model"] = str(urdf)
     scenario_from_dict(raw)
     path = tmp_path / "my_arm.yaml"
