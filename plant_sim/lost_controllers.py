@@ -12,6 +12,7 @@ from typing import Any
 from rclpy.node import Node
 
 from adaptive_joint_ctrl.interface import topics
+from adaptive_joint_ctrl.output.exit_status import ExitStatus
 from adaptive_joint_ctrl.runtime.diagnostics import NodeDiagnostics
 from adaptive_joint_ctrl.runtime.lease_watch import LeaseWatch
 
@@ -71,11 +72,24 @@ class LostControllers:
             self._diagnostics.count(REFERENCES_LOST)
             self._diagnostics.error_limited(REFERENCES_LOST, f"{text}: the controllers "
                                                              "bring its reference to rest")
+            self._after_the_end(text)
         else:
             self._gone_reference = ""
             self._node.get_logger().info(f"{watch.subscription.topic_name} has a live "
                                          "publisher again")
         self._diagnostics.set_value("lost_references", self.gone_references())
+
+    def _after_the_end(self, gone: str) -> None:
+        """A generator's lapse seen after the run's end (it was killed near the end, or
+        its stream left the graph first and the controllers came to rest without
+        waiting): the run still lost its reference, and says so."""
+        plant = self._node
+        if not getattr(plant, "finished", False) or not getattr(plant, "end_message", ""):
+            return
+        message = f"{plant.end_message}; {gone}"
+        self._diagnostics.set_error(message)
+        plant.run_failure = (ExitStatus.NODE_FAILED, f"the run ended: {message}")
+        plant.get_logger().error(f"after the run's end: {message}")
 
     def effort_publishers(self) -> dict[str, list[str]]:
         """The nodes publishing each joint's effort, by full name."""

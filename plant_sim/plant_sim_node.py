@@ -115,6 +115,7 @@ class PlantSimNode(Node):
         self._reset_step()
         self.started = False
         self.finished = False
+        self.end_message = ""  # what finish said, for a loss seen after the end
         # (exit status, why) of the last run that did not complete as its scenario says:
         # the process exits with it (runtime.node_process.run_status).
         self.run_failure: tuple[ExitStatus, str] | None = None
@@ -384,6 +385,7 @@ class PlantSimNode(Node):
         """End the run in ``state`` (``topics.PLANT_END_STATES``), said in /diagnostics:
         ERROR unless every step had its controllers' efforts."""
         self.finished = True
+        self.end_message = message
         self.awaiting_ns = None
         safe = self.diagnostics.counters["safe_actions"]
         if state == topics.PLANT_FINISHED and safe:

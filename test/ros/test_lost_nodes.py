@@ -69,11 +69,14 @@ def start(name: str, tmp_path: Path, *parameters: str) -> subprocess.Popen:
 
 class Arm:
     """The four processes of ``sim1_p3``, stopped (SIGINT, then SIGKILL) on the way out;
-    ``loop`` parameters go to the plant and the controllers, ``plant`` to the plant."""
+    ``loop`` parameters go to the plant and the controllers, ``plant`` to the plant,
+    ``generator`` to the reference generator."""
 
-    def __init__(self, tmp_path: Path, *plant: str, loop: tuple[str, ...] = ()) -> None:
+    def __init__(self, tmp_path: Path, *plant: str, loop: tuple[str, ...] = (),
+                 generator: tuple[str, ...] = ()) -> None:
         self.tmp_path = tmp_path
-        self.processes = {name: start(name, tmp_path, *(plant if name == "plant" else ()),
+        own = {"plant": plant, "generator": generator}
+        self.processes = {name: start(name, tmp_path, *own.get(name, ()),
                                       *(loop if name != "generator" else ()))
                           for name in ("generator", "shoulder", "elbow", "plant")}
 
@@ -156,9 +159,11 @@ def test_a_killed_reference_generator_is_named_and_the_run_comes_to_rest(
     lapse), and the run ends naming the generator; every process left exits non-zero."""
     diagnostics = Diagnostics(context)
     executor.add_node(diagnostics)
-    # Long enough that the reference's horizon (1 s) cannot reach the run's end from the
-    # step of the kill: the run must outlast the lapse for the plant to say it.
-    with Arm(tmp_path, "duration:=6.0", "controller_loss_timeout:=15.0") as arm:
+    # The horizon short and the run long enough that the controllers reach the end of the
+    # stream well before the run's end from any step the kill can come at: they wait, the
+    # lapse is seen, and they bring the reference to rest.
+    with Arm(tmp_path, "duration:=6.0", "controller_loss_timeout:=15.0",
+             generator=("horizon:=0.2",)) as arm:
         assert spin_until(executor, stepping(diagnostics, 300), 60.0), arm.log("plant")
         generator = arm.processes["generator"]
         generator.kill()
@@ -192,9 +197,10 @@ def test_a_killed_reference_generator_is_named_and_the_run_comes_to_rest(
             exit_line = [line for line in arm.log(name).splitlines()
                          if "exit status 3 (NODE_FAILED)" in line]
             assert exit_line and "/reference_generator" in exit_line[0], arm.log(name)
+        # The closing line, or, for a lapse seen after the last step, the line after it.
         closing = [line for line in arm.log("plant").splitlines()
-                   if "finished 6000 steps" in line]
-        assert "/reference_generator is gone" in closing[0], arm.log("plant")
+                   if "finished 6000 steps" in line and "/reference_generator is gone" in line]
+        assert closing, arm.log("plant")
 
 
 def test_a_lapsed_publisher_that_leaves_the_graph_later_stays_gone(context):
