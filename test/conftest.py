@@ -7,7 +7,9 @@ tests that start ROS participants, network namespaces or builds.
   every test using the ROS fixtures, and the bag tests that run the executables);
 - ``hosts``: builds network namespaces (root only);
 - ``slow``: builds the package, runs benchmark scripts, starts a Dask cluster, or runs
-  whole-scenario studies (the arms, the sweeps, the six-joint figures, the laws' targets).
+  whole-scenario runs (every scenario's outcome, the arms, their comparison and one's
+  own arm, the sweeps and the miss study, the six-joint figures, the laws' targets, runs
+  written as bags and animations).
 """
 
 from pathlib import Path
@@ -28,6 +30,12 @@ _MODULE_TIERS = {
     "test_packaging": ("slow",),
     "test_executors": ("slow",),
     "test_arms": ("slow",),
+    "test_arm_comparison": ("slow",),
+    "test_own_arm": ("slow",),
+    "test_scenarios": ("slow",),
+    "test_miss_study": ("slow",),
+    "test_bag_io": ("slow",),
+    "test_animation": ("slow",),
     "test_sweeps": ("slow",),
     "test_puma6": ("slow",),
     "test_adrc": ("slow",),
