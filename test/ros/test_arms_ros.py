@@ -56,13 +56,9 @@ def test_slow_panda_p3_seven_controller_processes_write_the_offline_files(domain
     failed = {name: code for name, code in bringup.exit_codes.items() if code != 0}
     assert not failed, failed
     offline = simulate(scenario)
-    for label, result in (("offline", offline), ("online", online)):
-        (tmp_path / label).mkdir()
-        write_timeseries_csv(result, tmp_path / label / "timeseries.csv")
-        write_metrics_json(result, tmp_path / label / "metrics.json")
-    for file in ("timeseries.csv", "metrics.json"):
-        assert (tmp_path / "online" / file).read_bytes() == \
-            (tmp_path / "offline" / file).read_bytes(), file
+    write_files(offline, tmp_path / "offline")
+    write_files(online, tmp_path / "online")
+    assert_same_files(tmp_path)
 
 
 PARITY_CASES = {
@@ -93,13 +89,9 @@ def test_lockstep_of_mujoco_and_of_a_urdf_path_equals_the_offline_run(context, e
     assert getattr(plant_model, "joint_limits", False) == getattr(scenario.model,
                                                                   "joint_limits", False)
     assert collector.bad_messages == 0
-    for label, result in (("offline", offline), ("online", online)):
-        (tmp_path / label).mkdir()
-        write_timeseries_csv(result, tmp_path / label / "timeseries.csv")
-        write_metrics_json(result, tmp_path / label / "metrics.json")
-    for file in ("timeseries.csv", "metrics.json"):
-        assert (tmp_path / "online" / file).read_bytes() == \
-            (tmp_path / "offline" / file).read_bytes(), file
+    write_files(offline, tmp_path / "offline")
+    write_files(online, tmp_path / "online")
+    assert_same_files(tmp_path)
     metrics = json.loads((tmp_path / "online" / "metrics.json").read_text())
     assert metrics["engine"] == scenario.model.engine
 
