@@ -131,8 +131,11 @@ def test_a_plant_that_ends_a_run_for_a_lost_controller_exits_node_failed(
     its process exits 3 (NODE_FAILED, the README's table) and says why in one line."""
     diagnostics = Diagnostics(context)
     executor.add_node(diagnostics)
+    # A loss timeout of 5 s: a generator that has not had the plant's clock yet (a loaded
+    # machine) holds the other joint at its first window for a moment, which must not
+    # end the run before the killed controller does.
     with Arm(tmp_path, "duration:=30.0", "effort_timeout:=0.3",
-             "controller_loss_timeout:=1.0") as arm:
+             "controller_loss_timeout:=5.0") as arm:
         assert spin_until(executor, stepping(diagnostics, 100), 60.0), arm.log("plant")
         arm.processes["shoulder"].kill()
         assert spin_until(executor, lambda: diagnostics.value(
