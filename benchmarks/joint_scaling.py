@@ -12,13 +12,9 @@ import os
 import statistics
 import time
 
+from loop_runs import alone, bare_limit
 from performance_tables import command_line, joints_rows, run_started, write_record
-from ros_lockstep_benchmark import (
-    alone,
-    bare_limit,
-    offline_split,
-    realtime_row,
-)
+from ros_lockstep_benchmark import offline_split, realtime_row
 
 from adaptive_joint_ctrl.core.scenario import load_scenario
 

@@ -27,8 +27,8 @@ HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 sys.path.insert(0, str(HERE))
 
+from loop_runs import bare_limit  # noqa: E402
 from performance_tables import command_line, run_started, write_record  # noqa: E402
-from ros_lockstep_benchmark import bare_limit  # noqa: E402
 
 from adaptive_joint_ctrl.core.scenario import load_scenario  # noqa: E402
 

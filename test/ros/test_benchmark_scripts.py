@@ -17,8 +17,9 @@ BENCHMARKS = Path(__file__).resolve().parents[2] / "benchmarks"
 sys.path.insert(0, str(BENCHMARKS))
 import performance_tables  # noqa: E402
 from joint_scaling import arm_summary, joint_figures, joints_closing_lines, joints_table  # noqa: E402
+from loop_runs import alone, bare_limit  # noqa: E402
 from ros_bare_transport import BarePlant, PlainEffortBuffer  # noqa: E402
-from ros_lockstep_benchmark import alone, bare_limit, composed_lockstep_rounds  # noqa: E402
+from ros_lockstep_benchmark import composed_lockstep_rounds  # noqa: E402
 
 from adaptive_joint_ctrl.tools.compare_cli import replace_generated_block  # noqa: E402
 
