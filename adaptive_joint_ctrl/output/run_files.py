@@ -254,6 +254,13 @@ def format_value(value: float | None, scale: float = 1.0, digits: int = 4) -> st
     return f"{value * scale:.{digits}g}"
 
 
+def markdown_table(columns: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    """A Markdown table: the header ``columns``, then one line per row of cells."""
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
 def metrics_table(rows: Sequence[dict[str, Any]]) -> str:
     """A Markdown table of ``metrics.json`` contents, one line per scenario and joint."""
     lines = ["| scenario | joint | max abs e [mrad] | rms e [mrad] | final abs e [rad] | "

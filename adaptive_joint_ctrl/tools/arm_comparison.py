@@ -18,6 +18,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from adaptive_joint_ctrl.core.scenario import load_scenario
+from adaptive_joint_ctrl.output.run_files import markdown_table
 from adaptive_joint_ctrl.tools import executors, sweeps
 
 SWEEP = "compare-arms"
@@ -83,13 +84,9 @@ def table(cases: Sequence[sweeps.CaseResult]) -> str:
     scenarios = list(dict.fromkeys(c.point.scenario for c in mine))
     engines = list(dict.fromkeys(c.point.label for c in mine))
     laws = list(dict.fromkeys(c.controller for c in mine))
-    lines = ["| scenario | engine | " + " | ".join(laws) + " |",
-             "|" + "---|" * (len(laws) + 2)]
-    for scenario in scenarios:
-        for engine in engines:
-            cells = [cell(_find(mine, scenario, engine, law)) for law in laws]
-            lines.append(f"| {scenario} | {engine} | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+    return markdown_table(["scenario", "engine", *laws], [
+        [scenario, engine, *(cell(_find(mine, scenario, engine, law)) for law in laws)]
+        for scenario in scenarios for engine in engines])
 
 
 def limit_notes(cases: Sequence[sweeps.CaseResult]) -> list[str]:

@@ -26,6 +26,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from adaptive_joint_ctrl.core.controllers import law_types
+from adaptive_joint_ctrl.output.run_files import markdown_table
 from adaptive_joint_ctrl.tools import executors, sweeps
 
 SWEEP = "leaderboard"
@@ -101,13 +102,9 @@ def table(cases: Sequence[sweeps.CaseResult], laws: Sequence[str]) -> str:
     mine = [c for c in cases if c.point.sweep == SWEEP]
     scenarios = list(dict.fromkeys(c.point.scenario for c in mine))
     labels = [label for label, _ in CONDITIONS]
-    lines = ["| scenario | law | " + " | ".join(labels) + " |",
-             "|" + "---|" * (len(labels) + 2)]
-    for scenario in scenarios:
-        for law in laws:
-            cells = [cell(_find(mine, scenario, law, label)) for label in labels]
-            lines.append(f"| {scenario} | {law} | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+    return markdown_table(["scenario", "law", *labels], [
+        [scenario, law, *(cell(_find(mine, scenario, law, label)) for label in labels)]
+        for scenario in scenarios for law in laws])
 
 
 def winners(cases: Sequence[sweeps.CaseResult], laws: Sequence[str]) -> str:
